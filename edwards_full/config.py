@@ -1,0 +1,137 @@
+"""Solver settings: one frozen, validated configuration per solve."""
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field, fields
+from typing import Any
+
+from .density import GridSpec
+from .scene import SYMMETRY_LEVELS
+
+__all__ = ["SolverConfig", "ConfigError", "METHODS", "START_LAWS", "PROPOSALS"]
+
+METHODS = ("full", "msa-1", "msa-2")
+START_LAWS = ("exponential", "uniform", "half-normal")
+PROPOSALS = ("ray-gamma", "gamma", "light-tail")
+
+
+class ConfigError(ValueError):
+    """A solver setting is out of range."""
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Settings of one solve.
+
+    Parameters
+    ----------
+    method : {"full", "msa-1", "msa-2"}
+        The full transport solver (exact structure factor) or the MSTE with
+        the paper's sampling method 1 or 2.
+    n_grains : int
+        Grains in the population (>= 1).
+    k : int
+        Candidate loads per grain per iteration (full solver).
+    proposal : {"ray-gamma", "gamma", "light-tail"}
+        Proposal of the candidates' t (s is stratified uniform on the grain's
+        stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
+        rate set from the current force tail times ``tail_safety`` (< 1 gives
+        a heavier tail than the target); ``gamma``: one Gamma law in t fitted
+        to the last iteration's loads, widened by ``tail_safety``;
+        ``light-tail``: a deliberately too-light tail (for the diagnostics).
+    tail_safety : float
+        In (0, 1]: how much heavier than the target's the proposal tail is.
+    pool_factor : int
+        Attempted loads in the MSA pool per grain.
+    bank_factor : int
+        Fabric draws per grain in the paper protocol's bank of attempted angles.
+    stress_control : {"auto", "rescale", "tilt"}
+        ``rescale``: flat rescale to the target <t> (isotropic stress only);
+        ``tilt``: Lagrange multipliers by exponential tilting; ``auto``:
+        rescale for isotropic stress, tilt otherwise.
+    model : str
+        ``auto`` (the scene's symmetry) or a symmetry level at least as large.
+    grid : GridSpec
+        Density grid.
+    bandwidth_factor : float
+        Multiplies the Kish-Scott bandwidth.
+    density_path : {"binned", "exact"}
+    damping : float
+        In (0, 1]: weight of the new density estimate (1 = no damping).
+    start : {"exponential", "uniform", "half-normal"}
+        Start law of the forces (a previous solution may be passed instead).
+    max_iter, min_iter : int
+    tol : float
+        Residuals must be at most ``tol`` times the Monte Carlo noise floor.
+    lag : int
+        Also compare with the law ``lag`` iterations back (detects slow drift).
+    n_stable : int
+        Consecutive iterations that must pass.
+    n_avg : int
+        Iterations pooled after convergence.
+    """
+
+    method: str = "full"
+    n_grains: int = 100_000
+    k: int = 8
+    proposal: str = "ray-gamma"
+    tail_safety: float = 0.6
+    pool_factor: int = 4
+    bank_factor: int = 4
+    stress_control: str = "auto"
+    model: str = "auto"
+    grid: GridSpec = field(default_factory=GridSpec)
+    bandwidth_factor: float = 1.0
+    density_path: str = "binned"
+    damping: float = 1.0
+    start: str = "exponential"
+    max_iter: int = 80
+    min_iter: int = 6
+    tol: float = 1.5
+    lag: int = 4
+    n_stable: int = 2
+    n_avg: int = 4
+
+    def __post_init__(self) -> None:
+        def need(cond: bool, msg: str) -> None:
+            if not cond:
+                raise ConfigError(msg)
+
+        need(self.method in METHODS, f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
+        for name in ("n_grains", "k", "pool_factor", "bank_factor", "max_iter", "min_iter", "lag",
+                     "n_stable", "n_avg"):
+            v = getattr(self, name)
+            need(isinstance(v, int) and not isinstance(v, bool), f"{name} must be an integer, got {v!r}")
+        need(self.n_grains >= 1, f"number of grains must be >= 1, got {self.n_grains}")
+        need(self.k >= 1, f"candidates per grain k must be >= 1, got {self.k}")
+        need(self.proposal in PROPOSALS, f"unknown proposal {self.proposal!r}; choose one of {', '.join(PROPOSALS)}")
+        need(0 < self.tail_safety <= 1.5, f"tail_safety must lie in (0, 1.5], got {self.tail_safety}")
+        need(self.pool_factor >= 1 and self.bank_factor >= 1, "pool_factor and bank_factor must be >= 1")
+        need(self.stress_control in ("auto", "rescale", "tilt"),
+             f"unknown stress control {self.stress_control!r}; choose auto, rescale or tilt")
+        need(self.model == "auto" or self.model in SYMMETRY_LEVELS,
+             f"unknown model {self.model!r}; choose auto or one of {', '.join(SYMMETRY_LEVELS)}")
+        need(self.bandwidth_factor > 0, f"bandwidth factor must be positive, got {self.bandwidth_factor}")
+        need(self.density_path in ("binned", "exact"), f"unknown density path {self.density_path!r}")
+        need(0 < self.damping <= 1, f"damping must lie in (0, 1], got {self.damping}")
+        need(self.start in START_LAWS, f"unknown start law {self.start!r}; choose one of {', '.join(START_LAWS)}")
+        need(self.max_iter >= 1 and self.min_iter >= 1 and self.max_iter >= self.min_iter,
+             "need 1 <= min_iter <= max_iter")
+        need(self.tol > 0, "tol must be positive")
+        need(self.lag >= 1 and self.n_stable >= 1 and self.n_avg >= 1, "lag, n_stable, n_avg must be >= 1")
+
+    def replace(self, **changes: Any) -> "SolverConfig":
+        from dataclasses import replace
+
+        return replace(self, **changes)
+
+    def to_json(self) -> str:
+        d = asdict(self)
+        return json.dumps(d, sort_keys=True)
+
+    @classmethod
+    def from_json(cls, text: str) -> "SolverConfig":
+        d = json.loads(text)
+        d["grid"] = GridSpec(**d.get("grid", {}))
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in d.items() if k in known})

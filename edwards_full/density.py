@@ -1,0 +1,360 @@
+"""Weighted density estimates of the contact law P(F | theta).
+
+Both solvers and the studies use this module.  The estimate lives on a grid
+in the scale-free force x = F / sigma (sigma = weighted mean force) and in the
+reduced contact angle of the scene's symmetry (:class:`~edwards_full.scene.Symmetry`):
+
+1. bin the weighted contacts on the (theta, x) grid;
+2. smooth with a Gaussian kernel, reflecting at x = 0 (boundary-correct: a
+   plain KDE halves the density at F = 0, the headline result) and reflecting
+   or wrapping in theta;
+3. bandwidth from the Kish effective sample size (Scott's rule in the
+   estimated dimension), times a user factor;
+4. condition on theta (normalise every angle row over x);
+5. replace the far tail, where too few samples fall for the smoothed estimate
+   to be trusted, by a log-linear (exponential) continuation fitted to the
+   well-sampled end of the body.  A zero density there would give zero weight
+   to every candidate that reaches it and truncate the tail of the next
+   iteration.
+
+The exact path evaluates step 2 with scikit-learn's ``KernelDensity`` on the
+reflected / wrapped sample instead of the binned convolution; it is the
+reference the binned path is tested against.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from .scene import Symmetry
+
+__all__ = ["GridSpec", "DensityEstimate", "estimate_density", "kish_ess", "boundary_kde_1d"]
+
+
+def kish_ess(weights: np.ndarray) -> float:
+    """Kish effective sample size (sum w)^2 / sum w^2 of non-negative weights."""
+    w = np.asarray(weights, dtype=float).ravel()
+    s2 = float(np.dot(w, w))
+    return float(w.sum() ** 2 / s2) if s2 > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    """Grid of the density estimate.
+
+    Attributes
+    ----------
+    x_max : float
+        Largest x = F / <F> on the grid; beyond it the tail continuation applies.
+    n_x : int
+        Bins in x.
+    n_theta : int
+        Bins of the reduced angle (ignored for the isotropic 1-D model).
+    tail_count : float
+        Effective number of samples that must lie beyond a point for the
+        smoothed estimate to be trusted there; the tail starts where fewer do.
+    """
+
+    x_max: float = 16.0
+    n_x: int = 640
+    n_theta: int = 32
+    tail_count: float = 200.0
+
+    def __post_init__(self) -> None:
+        if self.x_max <= 0 or self.n_x < 8 or self.n_theta < 1 or self.tail_count <= 0:
+            raise ValueError(f"bad density grid {self}")
+
+
+@dataclass
+class DensityEstimate:
+    """A gridded estimate of p(x | theta_reduced), x = F / scale.
+
+    Attributes
+    ----------
+    symmetry : Symmetry
+    scale : float
+        Force unit sigma (the weighted mean force of the sample).
+    x_edges : ndarray, shape (n_x + 1,)
+    theta_edges : ndarray, shape (n_theta + 1,)
+    log_cond : ndarray, shape (n_theta, n_x)
+        log p(x | theta) at the bin centres (tail continuation applied).
+    joint : ndarray, shape (n_theta, n_x)
+        p(x, theta) on the reduced domain (integrates to 1; before the tail).
+    x_tail : float
+        Start of the tail continuation.
+    tail_slope : float
+        Decay rate kappa of the continuation, log p = log p(x_tail) - kappa (x - x_tail).
+    bandwidth : tuple of float
+        (h_x, h_theta) used, in x units and radians.
+    n_eff : float
+        Kish effective sample size of the input weights.
+    """
+
+    symmetry: Symmetry
+    scale: float
+    x_edges: np.ndarray
+    theta_edges: np.ndarray
+    log_cond: np.ndarray
+    joint: np.ndarray
+    x_tail: float
+    tail_slope: float
+    bandwidth: tuple[float, float]
+    n_eff: float
+    _flat: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        self._flat = np.ascontiguousarray(self.log_cond, dtype=np.float64).ravel()
+
+    @property
+    def dx(self) -> float:
+        return float(self.x_edges[1] - self.x_edges[0])
+
+    @property
+    def x_centers(self) -> np.ndarray:
+        return 0.5 * (self.x_edges[1:] + self.x_edges[:-1])
+
+    @property
+    def theta_centers(self) -> np.ndarray:
+        return 0.5 * (self.theta_edges[1:] + self.theta_edges[:-1])
+
+    @property
+    def n_theta(self) -> int:
+        return self.log_cond.shape[0]
+
+    def theta_index(self, theta_red: np.ndarray) -> np.ndarray:
+        """Row of the grid for each reduced angle (nearest bin)."""
+        if self.n_theta == 1:
+            return np.zeros(np.shape(theta_red), dtype=np.intp)
+        dth = self.theta_edges[1] - self.theta_edges[0]
+        return np.clip((np.asarray(theta_red) / dth).astype(np.intp), 0, self.n_theta - 1)
+
+    def log_pdf_rows(self, F: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """log P(F | theta) in inverse force units, given precomputed grid rows.
+
+        Parameters
+        ----------
+        F : ndarray, any shape
+            Forces (>= 0).
+        rows : ndarray of int, broadcastable to ``F``
+            Output of :meth:`theta_index`.
+
+        Returns
+        -------
+        ndarray, shape of ``F``
+        """
+        dx, n_x = self.dx, self.log_cond.shape[1]
+        x = np.asarray(F) * (1.0 / self.scale)
+        u = x * (1.0 / dx) - 0.5  # position in units of bin centres
+        i = np.clip(np.floor(u), 0, n_x - 2).astype(np.intp)
+        frac = np.clip(u - i, 0.0, 1.0)  # flat below the first centre: zero slope at x = 0
+        base = rows * n_x + i
+        lo = self._flat[base]
+        out = lo + frac * (self._flat[base + 1] - lo)
+        beyond = x > self.x_tail
+        if beyond.any():
+            i_tail = min(int(self.x_tail / dx), n_x - 1)
+            tail_row = self._flat[np.broadcast_to(rows, x.shape)[beyond] * n_x + i_tail]
+            out[beyond] = tail_row - self.tail_slope * (x[beyond] - self.x_centers[i_tail])
+        return out - np.log(self.scale)
+
+    def log_pdf(self, F: np.ndarray, theta_red: np.ndarray) -> np.ndarray:
+        """log P(F | theta) in inverse force units (fast path: linear in x, nearest row in theta)."""
+        return self.log_pdf_rows(F, self.theta_index(theta_red))
+
+    def marginal_x(self) -> np.ndarray:
+        """p(x) on the x bin centres, marginal over theta (before the tail continuation)."""
+        dth = 1.0 if self.n_theta == 1 else self.theta_edges[1] - self.theta_edges[0]
+        return self.joint.sum(axis=0) * dth
+
+    def mean_x(self) -> float:
+        return float(np.sum(self.marginal_x() * self.x_centers) * self.dx)
+
+
+def _bandwidth(x: np.ndarray, th: np.ndarray | None, w: np.ndarray, n_eff: float,
+               factor: float) -> tuple[float, float]:
+    """Scott's rule in the estimated dimension d: h = sigma n_eff^(-1/(d+4))."""
+    d = 1 if th is None else 2
+    def robust_sd(v):
+        mean = np.average(v, weights=w)
+        sd = np.sqrt(np.average((v - mean) ** 2, weights=w))
+        order = np.argsort(v)
+        cw = np.cumsum(w[order]) / w.sum()
+        q25, q75 = np.interp([0.25, 0.75], cw, v[order])
+        iqr = (q75 - q25) / 1.349
+        return min(sd, iqr) if iqr > 0 else sd
+    rule = n_eff ** (-1.0 / (d + 4))
+    h_x = factor * robust_sd(x) * rule * (0.9 if d == 1 else 1.0)
+    h_t = 0.0 if th is None else factor * robust_sd(th) * rule
+    return float(h_x), float(h_t)
+
+
+def _subsample_for_bandwidth(n: int, rng_seed: int = 0, cap: int = 200_000) -> np.ndarray | slice:
+    # the bandwidth needs only a rough spread; a deterministic stride keeps it cheap and seed-free
+    if n <= cap:
+        return slice(None)
+    return slice(0, None, n // cap)
+
+
+def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.ndarray | None,
+                     symmetry: Symmetry, *, grid: GridSpec = GridSpec(), bandwidth_factor: float = 1.0,
+                     path: str = "binned", scale: float | None = None) -> DensityEstimate:
+    """Estimate p(F | theta) from weighted contacts.
+
+    Parameters
+    ----------
+    F : ndarray, shape (m,)
+        Contact forces (>= 0).
+    theta_red : ndarray, shape (m,) or None
+        Reduced contact angles (``symmetry.reduce(theta)``); ignored (may be
+        None) for the isotropic 1-D model.
+    weights : ndarray, shape (m,) or None
+        Non-negative weights; None for equal weights.
+    symmetry : Symmetry
+    grid : GridSpec
+    bandwidth_factor : float
+        Multiplies the rule-of-thumb bandwidth.
+    path : {"binned", "exact"}
+        ``binned``: histogram and Gaussian filter (fast); ``exact``: scikit-learn
+        ``KernelDensity`` on the reflected sample, evaluated on the grid.
+    scale : float, optional
+        Force unit; default the weighted mean of ``F``.
+
+    Returns
+    -------
+    DensityEstimate
+    """
+    if path not in ("binned", "exact"):
+        raise ValueError(f"unknown density path {path!r}; choose 'binned' or 'exact'")
+    if bandwidth_factor <= 0 or not np.isfinite(bandwidth_factor):
+        raise ValueError(f"bandwidth factor must be positive, got {bandwidth_factor}")
+    F = np.asarray(F, dtype=float).ravel()
+    w = np.ones_like(F) if weights is None else np.asarray(weights, dtype=float).ravel()
+    if F.shape != w.shape:
+        raise ValueError("F and weights must have the same length")
+    if not np.all(np.isfinite(F)) or not np.all(np.isfinite(w)):
+        raise FloatingPointError("non-finite force or weight passed to the density estimate")
+    if w.sum() <= 0:
+        raise FloatingPointError("all density weights are zero")
+    one_d = symmetry.level == "isotropic"
+    n_th = 1 if one_d else grid.n_theta
+    period = symmetry.period if not one_d else 1.0
+    th = None if one_d else np.asarray(theta_red, dtype=float).ravel()
+    sigma = float(np.average(F, weights=w)) if scale is None else float(scale)
+    x = F / sigma
+    n_eff = kish_ess(w)
+    sub = _subsample_for_bandwidth(F.size)
+    h_x, h_t = _bandwidth(x[sub], None if one_d else th[sub], w[sub], min(n_eff, F.size), bandwidth_factor)
+    x_edges = np.linspace(0.0, grid.x_max, grid.n_x + 1)
+    dx = x_edges[1]
+    th_edges = np.linspace(0.0, period, n_th + 1)
+    dth = th_edges[1]
+    h_x = max(h_x, 0.5 * dx)
+    h_t = max(h_t, 0.5 * dth) if not one_d else 0.0
+
+    # 1. bin (counts beyond x_max are kept in the norm, not on the grid)
+    ix = (x / dx).astype(np.intp)
+    on = ix < grid.n_x
+    it = np.zeros_like(ix) if one_d else np.clip((th / dth).astype(np.intp), 0, n_th - 1)
+    hist = np.bincount((it * grid.n_x + ix)[on], weights=w[on], minlength=n_th * grid.n_x)
+    hist = hist.reshape(n_th, grid.n_x) / (w.sum() * dx * (1.0 if one_d else dth))
+
+    # 2. smooth
+    if path == "binned":
+        sig = (0.0 if one_d else h_t / dth, h_x / dx)
+        modes = ("wrap" if symmetry.periodic else "reflect", "reflect")
+        joint = ndimage.gaussian_filter(hist, sigma=sig, mode=modes, truncate=4.0)
+    else:
+        joint = _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t)
+    joint = np.clip(joint, 0.0, None)
+
+    # 5. where the tail starts: fewer than tail_count effective samples beyond
+    marg = joint.sum(axis=0) * (1.0 if one_d else dth)
+    survival_mass = np.cumsum(hist.sum(axis=0)[::-1])[::-1] * dx * (1.0 if one_d else dth)
+    count_beyond = survival_mass * n_eff
+    i_peak = int(np.argmax(marg))
+    trusted = np.nonzero(count_beyond >= grid.tail_count)[0]
+    i_tail = int(max(trusted.max() if trusted.size else i_peak + 1, i_peak + 1))
+    i_tail = min(i_tail, grid.n_x - 1)
+    xc = 0.5 * (x_edges[1:] + x_edges[:-1])
+    x_tail = float(xc[i_tail])
+    # log-linear fit of the marginal over the last stretch of trusted body
+    lo = max(i_peak + 1, i_tail - int(round(4.0 / dx)))
+    seg = slice(lo, i_tail + 1)
+    good = marg[seg] > 0
+    if good.sum() >= 3:
+        wfit = marg[seg][good]
+        slope = np.polyfit(xc[seg][good], np.log(marg[seg][good]), 1, w=np.sqrt(wfit))[0]
+        kappa = float(max(-slope, 0.05))
+    else:
+        kappa = 1.0
+
+    # 4. condition on theta
+    row_norm = joint.sum(axis=1, keepdims=True) * dx
+    row_norm[row_norm <= 0] = 1.0
+    cond = joint / row_norm
+    tiny = 1e-300
+    log_cond = np.log(np.maximum(cond, tiny))
+    # continuation: every row decays at kappa beyond x_tail (from its own value there)
+    beyond = xc > x_tail
+    log_cond[:, beyond] = log_cond[:, [i_tail]] - kappa * (xc[beyond] - x_tail)
+    return DensityEstimate(symmetry=symmetry, scale=sigma, x_edges=x_edges, theta_edges=th_edges,
+                           log_cond=log_cond, joint=joint, x_tail=x_tail, tail_slope=kappa,
+                           bandwidth=(h_x, h_t), n_eff=n_eff)
+
+
+def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):
+    """Reference: scikit-learn KernelDensity on the reflected / wrapped sample, on the grid."""
+    from sklearn.neighbors import KernelDensity
+
+    xc = 0.5 * (x_edges[1:] + x_edges[:-1])
+    if th is None:
+        data = np.concatenate([x, -x])[:, None] / h_x
+        ww = np.concatenate([w, w])
+        kde = KernelDensity(bandwidth=1.0, kernel="gaussian").fit(data, sample_weight=ww)
+        dens = np.exp(kde.score_samples(xc[:, None] / h_x)) * 2.0 / h_x
+        return dens[None, :]
+    P = symmetry.period
+    thc = 0.5 * (th_edges[1:] + th_edges[:-1])
+    images_th = [th, th - P, th + P] if symmetry.periodic else [th, -th, 2 * P - th]
+    xs, ts, ws = [], [], []
+    for tt in images_th:
+        for xx in (x, -x):
+            xs.append(xx), ts.append(tt), ws.append(w)
+    data = np.column_stack([np.concatenate(xs) / h_x, np.concatenate(ts) / h_t])
+    kde = KernelDensity(bandwidth=1.0, kernel="gaussian").fit(data, sample_weight=np.concatenate(ws))
+    X, T = np.meshgrid(xc, thc)
+    q = np.column_stack([X.ravel() / h_x, T.ravel() / h_t])
+    # the augmented sample has 6x the mass; the density on the domain is 6x the KDE
+    dens = np.exp(kde.score_samples(q)) * 6.0 / (h_x * h_t)
+    return dens.reshape(len(thc), len(xc))
+
+
+def boundary_kde_1d(values: np.ndarray, weights: np.ndarray | None, edges: np.ndarray,
+                    bandwidth_factor: float = 1.0) -> np.ndarray:
+    """Reflection-corrected 1-D KDE of a non-negative variable on the centres of ``edges``.
+
+    Parameters
+    ----------
+    values : ndarray, shape (m,)
+    weights : ndarray, shape (m,) or None
+    edges : ndarray, shape (k + 1,)
+        Uniform bin edges starting at 0.
+    bandwidth_factor : float
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        Density (integrates to the mass inside the grid).
+    """
+    v = np.asarray(values, float).ravel()
+    w = np.ones_like(v) if weights is None else np.asarray(weights, float).ravel()
+    dx = edges[1] - edges[0]
+    hist, _ = np.histogram(v, bins=edges, weights=w)
+    hist = hist / (w.sum() * dx)
+    n_eff = kish_ess(w)
+    sub = _subsample_for_bandwidth(v.size)
+    h, _ = _bandwidth(v[sub], None, w[sub], min(n_eff, v.size), bandwidth_factor)
+    h = max(h, 0.5 * dx)
+    return ndimage.gaussian_filter1d(hist, h / dx, mode="reflect", truncate=4.0)

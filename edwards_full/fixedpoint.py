@@ -1,0 +1,203 @@
+"""The one fixed-point driver both solvers use.
+
+A solver supplies ``initial_state(start, rng)`` and ``step(state, rng) ->
+(state, GrainSample, diagnostics)``; the driver runs the iteration, records
+the history, judges convergence against the Monte Carlo noise floor, pools
+the iterations after convergence, and never loses what it computed.
+
+Convergence test.  The residual is the L1 distance between the force law
+P_f of successive iterations (histogram, fixed grid).  Its noise floor is
+measured in the same iteration: the L1 distance between the P_f of the even
+and of the odd grains, divided by sqrt(2) (two half-size estimates differ by
+twice the standard error of one full-size estimate; two successive full-size
+estimates by sqrt(2) times it).  A step-to-step residual at the noise floor
+does not prove convergence when each step moves the law by only a fraction of
+its remaining distance (a slow drift hides under the noise), so the driver
+also compares the law with the one ``lag`` iterations back; both must lie
+within ``tol`` times the floor for ``n_stable`` iterations in a row.  The
+contraction rate (median ratio of successive residual excesses over the floor
+while the residual is above it) is reported.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from .population import GrainSample
+
+__all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure",
+           "residual_grid", "pf_histogram"]
+
+RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)"
+
+
+class NonConvergenceWarning(RuntimeWarning):
+    """The fixed point was not reached within max_iter (the result is kept, marked converged = 0)."""
+
+
+class SolverFailure(RuntimeError):
+    """The iteration broke (NaN, degenerate weights); ``partial`` holds what was computed."""
+
+    def __init__(self, message: str, partial: "DriverResult | None" = None) -> None:
+        super().__init__(message)
+        self.partial = partial
+
+
+def residual_grid() -> np.ndarray:
+    return np.linspace(0.0, 8.0, 161)
+
+
+def pf_histogram(sample: GrainSample, edges: np.ndarray | None = None) -> np.ndarray:
+    """Histogram density of f = F/<F> over all weighted contacts, on ``edges``."""
+    edges = residual_grid() if edges is None else edges
+    F, _, w = sample.contacts()
+    mean = np.average(F, weights=w)
+    dens, _ = np.histogram(F / mean, bins=edges, weights=w)
+    return dens / (w.sum() * np.diff(edges))
+
+
+def _l1(p: np.ndarray, q: np.ndarray, edges: np.ndarray) -> float:
+    return float(np.sum(np.abs(p - q) * np.diff(edges)))
+
+
+@dataclass
+class DriverResult:
+    """What a fixed-point run produced.
+
+    Attributes
+    ----------
+    state : Any
+        The solver's last state (its law).
+    pooled : GrainSample
+        Grains of the iterations after convergence, pooled (or the last
+        iteration's, if the run stopped early).
+    history : dict of list
+        Per iteration: ``residual``, ``residual_lag``, ``noise_floor``, ``ess``,
+        ``ess_global``, ``lambda_x``, ``lambda_y``, ``mean_w_x``, ``mean_w_y``,
+        ``wall_time`` (cumulative seconds), plus solver diagnostics.
+    converged : bool
+    converged_at : int or None
+    status : str
+        ``converged``, ``not-converged``, ``interrupted`` or ``failed``.
+    message : str
+    contraction : float
+        Estimated contraction rate per iteration (NaN if not measurable).
+    """
+
+    state: Any
+    pooled: GrainSample | None
+    history: dict[str, list]
+    converged: bool
+    converged_at: int | None
+    status: str
+    message: str
+    contraction: float = float("nan")
+    samples: list[GrainSample] = field(default_factory=list, repr=False)
+
+
+class FixedPointDriver:
+    """Run ``solver`` to its fixed point.
+
+    Parameters
+    ----------
+    solver : object
+        With ``initial_state(start, rng)`` and ``step(state, rng)``.
+    config : SolverConfig
+    progress : callable, optional
+        ``progress(iteration, history)`` after every iteration (the CLI's display).
+    checkpoint : callable, optional
+        ``checkpoint(iteration, state, history)``; called every ``checkpoint_every``
+        iterations so a long run can resume.
+    """
+
+    def __init__(self, solver, config, progress: Callable | None = None,
+                 checkpoint: Callable | None = None, checkpoint_every: int = 5) -> None:
+        self.solver, self.config = solver, config
+        self.progress, self.checkpoint, self.checkpoint_every = progress, checkpoint, checkpoint_every
+
+    def run(self, start, rng: np.random.Generator, state=None, history: dict | None = None) -> DriverResult:
+        cfg = self.config
+        edges = residual_grid()
+        hist: dict[str, list] = history if history is not None else {}
+        keys = ("residual", "residual_lag", "noise_floor", "ess", "ess_global", "lambda_x", "lambda_y",
+                "mean_w_x", "mean_w_y", "wall_time")
+        for k in keys:
+            hist.setdefault(k, [])
+        t0 = time.perf_counter() - (hist["wall_time"][-1] if hist["wall_time"] else 0.0)
+        if state is None:
+            state = self.solver.initial_state(start, rng)
+        laws: list[np.ndarray] = []
+        samples: list[GrainSample] = []
+        sample = None
+        streak, converged_at, status, message = 0, None, "not-converged", ""
+        it0 = len(hist["residual"])
+        try:
+            for it in range(it0, it0 + cfg.max_iter + cfg.n_avg):
+                state, sample, diag = self.solver.step(state, rng)
+                pf = pf_histogram(sample, edges)
+                floor = _l1(pf_histogram(sample.half(0), edges), pf_histogram(sample.half(1), edges), edges) / np.sqrt(2)
+                r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
+                rlag = _l1(pf, laws[-cfg.lag], edges) if len(laws) >= cfg.lag else float("nan")
+                laws.append(pf)
+                w = sample.weight
+                row = dict(residual=r1, residual_lag=rlag, noise_floor=floor,
+                           mean_w_x=float(np.sum(w * sample.w_x) / sample.n),
+                           mean_w_y=float(np.sum(w * sample.w_y) / sample.n),
+                           wall_time=time.perf_counter() - t0, **diag)
+                n_before = len(hist["residual"])
+                for k, v in row.items():
+                    hist.setdefault(k, [np.nan] * n_before).append(v)
+                bad = [k for k in ("residual", "noise_floor", "mean_w_x", "mean_w_y") if not np.isfinite(row[k])
+                       and not (k == "residual" and not laws[:-1])]
+                if bad or not np.all(np.isfinite(pf)):
+                    raise FloatingPointError(f"non-finite {', '.join(bad) or 'P_f'} at iteration {it}")
+                if self.progress is not None:
+                    self.progress(it, hist)
+                if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0:
+                    self.checkpoint(it, state, hist)
+                if converged_at is None:
+                    ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag)
+                          and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
+                    streak = streak + 1 if ok else 0
+                    if streak >= cfg.n_stable:
+                        converged_at = it
+                    elif it - it0 + 1 >= cfg.max_iter:
+                        break
+                else:
+                    samples.append(sample)
+                    if len(samples) >= cfg.n_avg:
+                        break
+        except KeyboardInterrupt:
+            status, message = "interrupted", "interrupted by the user; the result holds the iterations so far"
+        except (FloatingPointError, ValueError, np.linalg.LinAlgError, RuntimeError) as err:
+            partial = DriverResult(state, sample, hist, False, None, "failed", str(err), _contraction(hist))
+            raise SolverFailure(f"solve failed at iteration {len(hist['residual']) - 1}: {err}", partial) from err
+        if status != "interrupted":
+            if converged_at is not None:
+                status = "converged"
+                message = f"converged at iteration {converged_at}; pooled {len(samples)} iterations"
+            else:
+                status = "not-converged"
+                r, fl = hist["residual"][-1], hist["noise_floor"][-1]
+                message = (f"not converged after {cfg.max_iter} iterations: last residual {r:.4g}, "
+                           f"lag residual {hist['residual_lag'][-1]:.4g}, noise floor {fl:.4g} "
+                           f"(need <= {cfg.tol} x floor)")
+                warnings.warn(message, NonConvergenceWarning, stacklevel=2)
+        pooled = GrainSample.concatenate(samples) if samples else sample
+        return DriverResult(state, pooled, hist, converged_at is not None and status == "converged",
+                            converged_at, status, message, _contraction(hist), samples)
+
+
+def _contraction(hist: dict) -> float:
+    r = np.asarray(hist.get("residual", []), float)
+    fl = np.asarray(hist.get("noise_floor", []), float)
+    if r.size < 4:
+        return float("nan")
+    excess = r - fl
+    ratios = [excess[i] / excess[i - 1] for i in range(2, r.size)
+              if excess[i - 1] > 2 * fl[i - 1] and excess[i] > 0 and np.isfinite(excess[i - 1])]
+    return float(np.median(ratios)) if ratios else float("nan")

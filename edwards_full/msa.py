@@ -1,0 +1,232 @@
+"""The Mean Structure Transport Equation (MSTE), Sec. II.F of the paper.
+
+Under the MSA the structure factor is the density of *attempted* loads,
+Ῡ ∝ P*_2w(w_x, w_y), that random contacts of the current population place on
+a grain's hemispheres:
+
+- method 1 (Eq. method1): w_x from two independent contacts' |F cos θ|, w_y
+  from two other contacts' |F sin θ|, so P*_2w = P*_wx P*_wy;
+- method 2 (Eq. method2): w_x and w_y share one contact (three contacts).
+
+A pool of attempted loads is drawn each iteration.  Under the exact protocol
+every grain keeps its angles and draws its load from the pool restricted to
+its own stable interval of s, i.e. from p(w | θ) ∝ P*_2w(w) Ψ(w, θ): the pool is
+sorted by s and each grain picks a uniform (or tilted) element between the
+two ends of its interval, so no rejection loop is needed.  Under the paper
+protocol attempted angles (weighted toward the quadrant edges, tuned each
+iteration so that the stable grains' collapsed P_θ is flat) and attempted
+loads are drawn together and unstable grains are discarded.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import SolverConfig
+from .fabric import sample_fabric
+from .population import GrainSample
+from .scene import Scene
+from .start import draw_start_forces
+from .statics import GrainStatics, solve_grains
+from .stress import solve_tilt
+
+__all__ = ["MSASolver", "MSAState"]
+
+
+@dataclass
+class MSAState:
+    """The contact population behind the next pool: folded Cartesian components.
+
+    Attributes
+    ----------
+    X, Y : ndarray, shape (m,)
+        |F cos θ| and |F sin θ| of every contact.
+    lam : ndarray, shape (2,)
+        Current Lagrange multipliers (zeros under flat rescaling).
+    q_log : ndarray or None
+        Paper protocol: log of the attempted-angle weight per reduced-angle bin.
+    """
+
+    X: np.ndarray
+    Y: np.ndarray
+    lam: np.ndarray
+    q_log: np.ndarray | None = None
+
+
+class MSASolver:
+    """One iteration of the MSTE, methods 1 and 2, exact or paper protocol.
+
+    Parameters
+    ----------
+    scene : Scene
+    config : SolverConfig
+        ``config.method`` is ``"msa-1"`` or ``"msa-2"``.
+    statics : GrainStatics
+        The grains (exact protocol) or the bank of attempted angles (paper).
+    """
+
+    n_q_bins = 32
+
+    def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
+                 rng: np.random.Generator) -> None:
+        if config.method not in ("msa-1", "msa-2"):
+            raise ValueError(f"MSASolver needs method msa-1 or msa-2, got {config.method}")
+        self.scene, self.config, self.statics = scene, config, statics
+        self.symmetry = scene.symmetry()
+        if not self.symmetry.reflection_symmetric:
+            raise NotImplementedError(
+                "the MSTE here pools contacts by the reflections x -> -x, y -> -y; this scene "
+                f"(symmetry {self.symmetry.level!r}) lacks them. Use --method full.")
+        self.shared_contact = config.method == "msa-2"
+        control = config.stress_control
+        if control == "auto":
+            control = "rescale" if scene.stress.isotropic else "tilt"
+        if control == "rescale" and not scene.stress.isotropic:
+            raise ValueError("flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'")
+        self.control = control
+        self.target = np.array([scene.stress.w_x, scene.stress.w_y])
+        self.paper = scene.protocol == "paper"
+        if self.paper and self.control != "rescale":
+            raise NotImplementedError("the paper protocol is implemented with flat rescaling (isotropic stress) only")
+        self._acceptance = 0.3
+        if self.paper:
+            red = self.symmetry.reduce(statics.theta)  # (B, 4)
+            period = self.symmetry.period
+            self._bank_bins = np.clip((red / period * self.n_q_bins).astype(np.intp), 0, self.n_q_bins - 1)
+            centers = (np.arange(self.n_q_bins) + 0.5) / self.n_q_bins * period
+            fab = scene.fabric
+            self._target_theta = 1.0 + fab.epsilon * np.cos(2.0 * (centers - fab.phi))
+            self._target_theta /= self._target_theta.mean()
+
+    # -- state -------------------------------------------------------------
+    def initial_state(self, start: str | GrainSample, rng: np.random.Generator) -> MSAState:
+        """Start from a named force law (independent contacts) or a previous population."""
+        q_log = np.log(self._target_theta) if self.paper else None
+        if isinstance(start, GrainSample):
+            F, theta, w = start.contacts()
+            if start.k > 1:  # weighted candidates: resample one per grain first
+                F, theta, w = start.resample(rng).contacts()
+            return MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), np.zeros(2), q_log)
+        n = self.config.n_grains
+        theta = sample_fabric(self.scene.fabric, n, rng).ravel()
+        # <w_x> = 2 <F_x> and <F_x> = (2/pi) <F> for isotropic angles
+        mean_F = 0.25 * np.pi * 0.5 * self.target.mean()
+        F = draw_start_forces(start, 4 * n, mean_F, rng)
+        return MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), np.zeros(2), q_log)
+
+    # -- the pool of attempted loads ------------------------------------------
+    def attempted_loads(self, state: MSAState, m: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Draw ``m`` attempted loads (w_x, w_y) by method 1 or 2."""
+        n = state.X.size
+        i1, i2, i3 = rng.integers(0, n, size=(3, m))
+        w_x = state.X[i1] + state.X[i2]
+        if self.shared_contact:
+            w_y = state.Y[i2] + state.Y[i3]  # contact i2 sits in the quadrant both hemispheres share
+        else:
+            w_y = state.Y[i3] + state.Y[rng.integers(0, n, size=m)]
+        return w_x, w_y
+
+    # -- one iteration -----------------------------------------------------------
+    def step(self, state: MSAState, rng: np.random.Generator) -> tuple[MSAState, GrainSample, dict]:
+        cfg = self.config
+        n = cfg.n_grains
+        m = cfg.pool_factor * n
+        w_x, w_y = self.attempted_loads(state, m, rng)
+        tsum = w_x + w_y
+        s_pool = (w_x - w_y) / tsum
+        order = np.argsort(s_pool)
+        s_pool, w_x, w_y, tsum = s_pool[order], w_x[order], w_y[order], tsum[order]
+        diag: dict = {}
+        lam = state.lam
+        q_log = None
+        if self.paper:
+            statics, j, q_log = self._paper_grains(state, s_pool, rng)
+            diag["starved_fraction"] = 0.0
+        else:
+            statics = self.statics
+            lo = np.searchsorted(s_pool, statics.s_lo, side="left")
+            hi = np.searchsorted(s_pool, statics.s_hi, side="right")
+            starved = hi <= lo
+            diag["starved_fraction"] = float(starved.mean())
+            # an interval narrower than the pool's spacing: take the nearest attempted load
+            hi = np.where(starved, np.minimum(lo + 1, m), hi)
+            lo = np.where(starved, np.maximum(hi - 1, 0), lo)
+            if self.control == "tilt":
+                lam = self._solve_lambda(lam, w_x, w_y, lo, hi)
+                logw = -(lam[0] * w_x + lam[1] * w_y)
+                cw = np.concatenate([[0.0], np.cumsum(np.exp(logw - logw.max()))])
+                u = cw[lo] + rng.random(n) * (cw[hi] - cw[lo])
+                j = np.clip(np.searchsorted(cw, u, side="right") - 1, lo, hi - 1)
+            else:
+                j = lo + np.minimum((rng.random(n) * (hi - lo)).astype(np.intp), hi - lo - 1)
+        s, t = s_pool[j], tsum[j]
+        if self.control == "rescale":
+            growth = t.mean() / self.target.sum()
+            t = t / growth
+            diag["growth"] = float(growth)
+        sample = GrainSample(statics, s[:, None], t[:, None], np.ones((n, 1)))
+        F, theta, _ = sample.contacts()
+        new = MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), lam, q_log)
+        diag.update(lambda_x=float(lam[0]), lambda_y=float(lam[1]), ess=1.0, ess_global=1.0)
+        return new, sample, diag
+
+    # -- exponential tilting ------------------------------------------------------
+    def _solve_lambda(self, lam0, w_x, w_y, lo, hi):
+        def moments(lam):
+            logw = -(lam[0] * w_x + lam[1] * w_y)
+            e = np.exp(logw - logw.max())
+            cols = np.stack([e, e * w_x, e * w_y, e * w_x * w_x, e * w_x * w_y, e * w_y * w_y])
+            c = np.concatenate([np.zeros((6, 1)), np.cumsum(cols, axis=1)], axis=1)
+            seg = c[:, hi] - c[:, lo]  # (6, n)
+            z = seg[0]
+            mx, my = seg[1] / z, seg[2] / z
+            cxx, cxy, cyy = seg[3] / z - mx * mx, seg[4] / z - mx * my, seg[5] / z - my * my
+            mean = np.array([mx.mean(), my.mean()])
+            cov = np.array([[cxx.mean(), cxy.mean()], [cxy.mean(), cyy.mean()]])
+            return mean, cov
+
+        lam, _ = solve_tilt(moments, tuple(self.target), tuple(lam0))
+        return lam
+
+    # -- paper protocol: angles and loads together, keep the stable ones -------------
+    def _paper_grains(self, state: MSAState, s_pool: np.ndarray, rng: np.random.Generator):
+        n = self.config.n_grains
+        bank = self.statics
+        q_log = state.q_log
+        logq = q_log[self._bank_bins].sum(axis=1)
+        cq = np.cumsum(np.exp(logq - logq.max()))
+        cq /= cq[-1]
+        chosen, loads, have = [], [], 0
+        while have < n:
+            m = int(1.5 * (n - have) / self._acceptance) + 256
+            b = np.minimum(np.searchsorted(cq, rng.random(m)), bank.n - 1)
+            j = rng.integers(0, s_pool.size, size=m)
+            s_try = s_pool[j]
+            ok = (bank.s_lo[b] <= s_try) & (s_try <= bank.s_hi[b])
+            chosen.append(b[ok])
+            loads.append(j[ok])
+            have += int(ok.sum())
+            self._acceptance = max(float(ok.mean()), 0.01)
+        idx = np.concatenate(chosen)[:n]
+        j = np.concatenate(loads)[:n]
+        statics = bank.subset(idx)
+        # tune the attempted-angle weights toward the target collapsed P_theta
+        counts = np.bincount(self._bank_bins[idx].ravel(), minlength=self.n_q_bins).astype(float)
+        p_theta = counts / counts.mean()
+        q_new = q_log + 0.8 * (np.log(self._target_theta) - np.log(np.maximum(p_theta, 1e-3)))
+        q_new -= q_new.mean()
+        return statics, j, q_new
+
+    def bank_weights(self, state: MSAState) -> np.ndarray | None:
+        """Paper protocol: weight of each bank draw (attempted-angle law), shape (B,)."""
+        if not self.paper:
+            return None
+        logq = state.q_log[self._bank_bins].sum(axis=1)
+        return np.exp(logq - logq.max())
+
+
+def make_statics(scene: Scene, config: SolverConfig, rng: np.random.Generator) -> GrainStatics:
+    """The grains of an exact-protocol solve, or the attempted-angle bank of a paper-protocol one."""
+    n = config.n_grains * (config.bank_factor if scene.protocol == "paper" else 1)
+    return solve_grains(sample_fabric(scene.fabric, n, rng))

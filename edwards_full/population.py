@@ -1,0 +1,157 @@
+"""Weighted grain populations: the particles both solvers produce.
+
+A :class:`GrainSample` holds ``n`` grains, each with its four contact angles
+and ``k`` candidate loads (s, t) with weights normalised *within the grain*
+(so every grain, hence the fabric, counts once).  The MSA solvers have
+``k = 1`` and unit weights.  Observables are weighted averages over it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .statics import GrainStatics
+
+__all__ = ["GrainSample", "systematic_resample", "normalise_log_weights"]
+
+
+def normalise_log_weights(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Normalise log weights along the last axis, in log space with the max subtracted.
+
+    Parameters
+    ----------
+    logw : ndarray, shape (n, k)
+
+    Returns
+    -------
+    w : ndarray, shape (n, k)
+        Weights summing to 1 along the last axis (rows that are all -inf give NaN).
+    ess : ndarray, shape (n,)
+        Kish effective sample size fraction of each row, in (0, 1].
+    """
+    m = np.max(logw, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore"):
+        w = np.exp(logw - m)
+    w /= w.sum(axis=-1, keepdims=True)
+    ess = 1.0 / (np.sum(w * w, axis=-1) * w.shape[-1])
+    return w, ess
+
+
+def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Systematic resampling within every row.
+
+    Parameters
+    ----------
+    weights : ndarray, shape (n, k)
+        Rows summing to 1.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+        One chosen column per row.
+    """
+    u = rng.random(weights.shape[0])
+    cw = np.cumsum(weights, axis=1)
+    cw[:, -1] = 1.0
+    return np.minimum((cw < u[:, None]).sum(axis=1), weights.shape[1] - 1)
+
+
+@dataclass
+class GrainSample:
+    """``n`` grains with ``k`` weighted candidate loads each.
+
+    Attributes
+    ----------
+    statics : GrainStatics
+        Angles, load-to-force maps and stable intervals, shape (n, ...).
+    s, t : ndarray, shape (n, k)
+        Candidate loads (anisotropy and trace).
+    weight : ndarray, shape (n, k)
+        Weights normalised within each grain (rows sum to 1).
+    """
+
+    statics: GrainStatics
+    s: np.ndarray
+    t: np.ndarray
+    weight: np.ndarray
+
+    def __post_init__(self) -> None:
+        if self.s.ndim == 1:
+            self.s, self.t = self.s[:, None], self.t[:, None]
+            self.weight = np.ones_like(self.s) if self.weight is None else np.reshape(self.weight, self.s.shape)
+
+    @property
+    def n(self) -> int:
+        return self.s.shape[0]
+
+    @property
+    def k(self) -> int:
+        return self.s.shape[1]
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Contact angles, shape (n, 4)."""
+        return self.statics.theta
+
+    @property
+    def w_x(self) -> np.ndarray:
+        """Cartesian load w_x = t (1 + s) / 2, shape (n, k)."""
+        return 0.5 * self.t * (1.0 + self.s)
+
+    @property
+    def w_y(self) -> np.ndarray:
+        """Cartesian load w_y = t (1 - s) / 2, shape (n, k)."""
+        return 0.5 * self.t * (1.0 - self.s)
+
+    def forces(self) -> np.ndarray:
+        """Contact forces, shape (n, k, 4)."""
+        return self.statics.forces(self.s, self.t)
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """All candidate contacts, flattened.
+
+        Returns
+        -------
+        F, theta, weight : ndarray, shape (4 n k,)
+            Force, angle and weight (each grain's weights sum to 1 over its
+            4 k contacts' groups, i.e. every contact of a grain carries its
+            candidate's weight).
+        """
+        F = self.forces()
+        theta = np.broadcast_to(self.theta[:, None, :], F.shape)
+        w = np.broadcast_to(self.weight[:, :, None], F.shape)
+        return F.ravel(), theta.ravel(), w.ravel()
+
+    def grain_weights(self) -> np.ndarray:
+        """Weights of the (grain, candidate) pairs, shape (n, k), summing to n."""
+        return self.weight
+
+    def resample(self, rng: np.random.Generator) -> "GrainSample":
+        """One candidate per grain by systematic resampling (k = 1, unit weights)."""
+        if self.k == 1:
+            return self
+        j = systematic_resample(self.weight, rng)
+        rows = np.arange(self.n)
+        return GrainSample(self.statics, self.s[rows, j][:, None], self.t[rows, j][:, None],
+                           np.ones((self.n, 1)))
+
+    def subset(self, index) -> "GrainSample":
+        return GrainSample(self.statics.subset(index), self.s[index], self.t[index], self.weight[index])
+
+    def half(self, parity: int) -> "GrainSample":
+        """Every other grain (parity 0 or 1): two independent halves for noise estimates."""
+        return self.subset(slice(parity, None, 2))
+
+    @staticmethod
+    def concatenate(samples: list["GrainSample"]) -> "GrainSample":
+        st = [g.statics for g in samples]
+        statics = GrainStatics(*(np.concatenate([getattr(x, f) for x in st])
+                                 for f in ("theta", "c", "d", "s_lo", "s_hi")))
+        k = max(g.k for g in samples)
+        if any(g.k != k for g in samples):
+            raise ValueError("cannot concatenate samples with different k")
+        return GrainSample(statics, np.concatenate([g.s for g in samples]),
+                           np.concatenate([g.t for g in samples]),
+                           np.concatenate([g.weight for g in samples]))

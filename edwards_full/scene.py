@@ -1,0 +1,254 @@
+"""The scene: everything that defines one ensemble, and nothing else.
+
+A :class:`Scene` is small, frozen, validated on construction and serialisable
+to JSON (it is written into every solution file).  Its :meth:`Scene.symmetry`
+says how much of the contact-force law a solver must model.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+__all__ = ["Fabric", "Stress", "Scene", "Symmetry", "SceneError", "SYMMETRY_LEVELS"]
+
+FabricKind = Literal["quartered", "isotropic", "anisotropic"]
+Protocol = Literal["exact", "paper"]
+
+
+class SceneError(ValueError):
+    """A scene value is out of range or inconsistent."""
+
+
+# Symmetry levels, from the smallest model to the largest.  Each level names
+# the domain of the reduced contact angle on which P(F | theta) is modelled.
+SYMMETRY_LEVELS = ("isotropic", "quarter-mirror", "reflect", "full")
+
+
+@dataclass(frozen=True)
+class Symmetry:
+    """How much of P_Ftheta a scene needs.
+
+    Attributes
+    ----------
+    level : str
+        ``"isotropic"``: P(F | theta) = P(F), a 1-D law;
+        ``"quarter-mirror"``: theta folded to one quadrant and mirrored at pi/4,
+        reduced angle in [0, pi/4];
+        ``"reflect"``: theta folded by the reflections x -> -x and y -> -y,
+        reduced angle in [0, pi/2];
+        ``"full"``: theta on the whole circle [0, 2 pi).
+    """
+
+    level: str
+
+    def __post_init__(self) -> None:
+        if self.level not in SYMMETRY_LEVELS:
+            raise SceneError(f"unknown symmetry level {self.level!r}; choose one of {SYMMETRY_LEVELS}")
+
+    @property
+    def period(self) -> float:
+        """Length of the reduced-angle domain (radians); 0 for the 1-D model."""
+        return {"isotropic": 0.0, "quarter-mirror": math.pi / 4, "reflect": math.pi / 2,
+                "full": 2 * math.pi}[self.level]
+
+    @property
+    def periodic(self) -> bool:
+        """True where the reduced angle wraps (the full circle); else it reflects at both ends."""
+        return self.level == "full"
+
+    @property
+    def reflection_symmetric(self) -> bool:
+        """True if the scene is invariant under x -> -x and y -> -y."""
+        return self.level != "full"
+
+    def reduce(self, theta):
+        """Map contact angles to the reduced angle of this level.
+
+        Parameters
+        ----------
+        theta : array_like, any shape
+            Contact angles in radians.
+
+        Returns
+        -------
+        ndarray, same shape
+            Reduced angle (zeros for the isotropic level).
+        """
+        import numpy as np
+
+        theta = np.asarray(theta, dtype=float)
+        if self.level == "isotropic":
+            return np.zeros_like(theta)
+        if self.level == "full":
+            return np.mod(theta, 2 * np.pi)
+        folded = np.arctan2(np.abs(np.sin(theta)), np.abs(np.cos(theta)))  # [0, pi/2]
+        if self.level == "reflect":
+            return folded
+        return np.minimum(folded, np.pi / 2 - folded)
+
+    def at_least(self, other: str) -> bool:
+        """True if this level models at least as much as ``other``."""
+        return SYMMETRY_LEVELS.index(self.level) >= SYMMETRY_LEVELS.index(other)
+
+
+@dataclass(frozen=True)
+class Fabric:
+    """The joint law P_4theta of a grain's four contact angles.
+
+    Parameters
+    ----------
+    kind : {"quartered", "isotropic", "anisotropic"}
+        ``quartered``: contact j uniform in quadrant j (the paper's quartered
+        isotropy); ``isotropic``: four angles around the circle, rotated
+        uniformly, not quartered; ``anisotropic``: density
+        ``1 + epsilon cos 2(theta - phi)`` per angle before exclusion,
+        quartered unless ``quartered=False``.
+    exclusion : float
+        Steric exclusion: cyclically adjacent contacts at least this far apart
+        (radians).  pi/3 for equal disks.  Must lie in [0, pi/2).
+    epsilon, phi : float
+        Anisotropy amplitude in [0, 1) and direction (radians); only for
+        ``anisotropic``.
+    quartered : bool
+        Whether an anisotropic fabric keeps contact j in quadrant j.
+    """
+
+    kind: FabricKind = "quartered"
+    exclusion: float = math.pi / 3
+    epsilon: float = 0.0
+    phi: float = 0.0
+    quartered: bool = True
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("quartered", "isotropic", "anisotropic"):
+            raise SceneError(f"fabric kind {self.kind!r} is unknown; choose quartered, isotropic or anisotropic")
+        for name in ("exclusion", "epsilon", "phi"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise SceneError(f"fabric {name} must be a finite number, got {value!r}")
+        if not 0.0 <= self.exclusion < math.pi / 2:
+            raise SceneError(
+                f"impossible fabric: exclusion {self.exclusion:.4g} rad must lie in [0, pi/2); four contacts "
+                "cannot all be that far apart")
+        if not 0.0 <= self.epsilon < 1.0:
+            raise SceneError(f"fabric epsilon {self.epsilon!r} must lie in [0, 1) (a density cannot go negative)")
+        if self.kind != "anisotropic" and (self.epsilon != 0.0 or self.phi != 0.0):
+            raise SceneError(f"epsilon and phi apply only to an anisotropic fabric, not {self.kind!r}")
+        if self.kind == "quartered" and not self.quartered:
+            raise SceneError("a 'quartered' fabric cannot have quartered=False; use kind='isotropic'")
+        if self.kind == "isotropic":
+            object.__setattr__(self, "quartered", False)  # never quartered, whatever was passed
+
+    @property
+    def is_quartered(self) -> bool:
+        return self.kind == "quartered" or (self.kind == "anisotropic" and self.quartered)
+
+
+@dataclass(frozen=True)
+class Stress:
+    """Target mean Cartesian loads per grain, <w_x> and <w_y> (force units)."""
+
+    w_x: float = 0.5
+    w_y: float = 0.5
+
+    def __post_init__(self) -> None:
+        for name in ("w_x", "w_y"):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise SceneError(f"stress {name} must be a positive finite number, got {value!r}")
+
+    @property
+    def isotropic(self) -> bool:
+        return math.isclose(self.w_x, self.w_y, rel_tol=1e-12)
+
+    @property
+    def mean_t(self) -> float:
+        """Target <t> = <w_x> + <w_y>."""
+        return self.w_x + self.w_y
+
+
+@dataclass(frozen=True)
+class Scene:
+    """One ensemble: fabric, stress and fabric protocol.
+
+    Parameters
+    ----------
+    fabric : Fabric
+    stress : Stress
+    protocol : {"exact", "paper"}
+        ``exact`` (default): the loads of every grain are drawn from p(w | theta)
+        so the output fabric equals the scene's; ``paper``: angles and loads are
+        drawn together, unstable grains discarded, and attempted angles weighted
+        so that the collapsed P_theta of the stable grains is flat (Sec. II.G).
+
+    Examples
+    --------
+    >>> scene = Scene()
+    >>> scene.symmetry().level
+    'quarter-mirror'
+    >>> Scene.from_json(scene.to_json()) == scene
+    True
+    """
+
+    fabric: Fabric = field(default_factory=Fabric)
+    stress: Stress = field(default_factory=Stress)
+    protocol: Protocol = "exact"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.fabric, Fabric):
+            raise SceneError("scene fabric must be a Fabric")
+        if not isinstance(self.stress, Stress):
+            raise SceneError("scene stress must be a Stress")
+        if self.protocol not in ("exact", "paper"):
+            raise SceneError(f"fabric protocol {self.protocol!r} is unknown; choose exact or paper")
+        if self.protocol == "paper" and not self.fabric.is_quartered:
+            raise SceneError("the paper protocol weights attempted angles per quadrant; it needs a quartered fabric")
+
+    # -- symmetry ---------------------------------------------------------
+    def symmetry(self) -> Symmetry:
+        """The smallest model of P(F | theta) that this scene allows."""
+        fab, iso_stress = self.fabric, self.stress.isotropic
+        if fab.kind == "anisotropic" and fab.epsilon > 0:
+            # 1 + eps cos 2(theta - phi) keeps both reflections only along the axes.
+            along_axes = math.isclose(math.sin(2 * fab.phi), 0.0, abs_tol=1e-12)
+            return Symmetry("reflect" if along_axes else "full")
+        if fab.kind == "isotropic":
+            return Symmetry("isotropic" if iso_stress else "reflect")
+        return Symmetry("quarter-mirror" if iso_stress else "reflect")
+
+    # -- serialisation ----------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {"fabric": asdict(self.fabric), "stress": asdict(self.stress), "protocol": self.protocol}
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "Scene":
+        if not isinstance(data, dict):
+            raise SceneError("a scene must be a JSON object with fabric, stress and protocol")
+        unknown = set(data) - {"fabric", "stress", "protocol"}
+        if unknown:
+            raise SceneError(f"unknown scene field(s): {sorted(unknown)}")
+        try:
+            fabric = Fabric(**data.get("fabric", {}))
+            stress = Stress(**data.get("stress", {}))
+        except TypeError as err:  # unknown keyword
+            raise SceneError(f"bad scene field: {err}") from None
+        return cls(fabric=fabric, stress=stress, protocol=data.get("protocol", "exact"))
+
+    @classmethod
+    def from_json(cls, text: str) -> "Scene":
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as err:
+            raise SceneError(f"scene is not valid JSON: {err}") from None
+        return cls.from_dict(data)
+
+    def replace(self, **changes: Any) -> "Scene":
+        """A copy with fields replaced (``protocol=``, ``fabric=``, ``stress=``)."""
+        from dataclasses import replace
+
+        return replace(self, **changes)
