@@ -30,7 +30,7 @@ from scipy import ndimage
 
 from .scene import Symmetry
 
-__all__ = ["GridSpec", "DensityEstimate", "estimate_density", "kish_ess", "boundary_kde_1d"]
+__all__ = ["GridSpec", "DensityEstimate", "ContactBinner", "estimate_density", "kish_ess", "boundary_kde_1d"]
 
 
 def kish_ess(weights: np.ndarray) -> float:
@@ -133,6 +133,10 @@ class DensityEstimate:
     def log_pdf_rows(self, F: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """log P(F | theta) in inverse force units, given precomputed grid rows.
 
+        Linear interpolation of log p between bin centres (flat below the first
+        centre: the reflected estimate has zero slope at x = 0), the tail
+        continuation beyond the grid.
+
         Parameters
         ----------
         F : ndarray, any shape
@@ -144,24 +148,54 @@ class DensityEstimate:
         -------
         ndarray, shape of ``F``
         """
-        dx, n_x = self.dx, self.log_cond.shape[1]
-        x = np.asarray(F) * (1.0 / self.scale)
-        u = x * (1.0 / dx) - 0.5  # position in units of bin centres
-        i = np.clip(np.floor(u), 0, n_x - 2).astype(np.intp)
-        frac = np.clip(u - i, 0.0, 1.0)  # flat below the first centre: zero slope at x = 0
-        base = rows * n_x + i
-        lo = self._flat[base]
-        out = lo + frac * (self._flat[base + 1] - lo)
-        beyond = x > self.x_tail
-        if beyond.any():
-            i_tail = min(int(self.x_tail / dx), n_x - 1)
-            tail_row = self._flat[np.broadcast_to(rows, x.shape)[beyond] * n_x + i_tail]
-            out[beyond] = tail_row - self.tail_slope * (x[beyond] - self.x_centers[i_tail])
-        return out - np.log(self.scale)
+        n_x = self.log_cond.shape[1]
+        F = np.asarray(F, dtype=float)
+        u = F * (1.0 / (self.scale * self.dx)) - 0.5  # position in units of bin centres
+        np.clip(u, 0.0, n_x - 1.000001, out=u)
+        i = u.astype(np.intp)
+        u -= i  # now the fraction
+        i += rows * n_x
+        lo = self._flat[i]
+        out = self._flat[i + 1]
+        out -= lo
+        out *= u
+        out += lo
+        x_last = self.x_centers[-1]
+        far = F > x_last * self.scale
+        if far.any():  # beyond the grid: continue the last row value at the tail rate
+            last = self._flat[np.broadcast_to(rows, F.shape)[far] * n_x + n_x - 1]
+            out[far] = last - self.tail_slope * (F[far] / self.scale - x_last)
+        out -= np.log(self.scale)
+        return out
 
     def log_pdf(self, F: np.ndarray, theta_red: np.ndarray) -> np.ndarray:
         """log P(F | theta) in inverse force units (fast path: linear in x, nearest row in theta)."""
         return self.log_pdf_rows(F, self.theta_index(theta_red))
+
+    def sample(self, rows: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Draw one force per entry of ``rows`` from p(F | theta) (inverse CDF on the grid).
+
+        Parameters
+        ----------
+        rows : ndarray of int, shape (m,)
+            Grid rows (:meth:`theta_index`).
+        rng : numpy.random.Generator
+
+        Returns
+        -------
+        ndarray, shape (m,)
+            Forces; the mass beyond the grid (below e^-20 here) is not drawn.
+        """
+        p = np.exp(self.log_cond) * self.dx
+        cdf = np.cumsum(p, axis=1)
+        cdf /= cdf[:, -1:]
+        # stack the rows' CDFs end to end (row r spans (r, r + 1]) so one searchsorted serves all
+        flat = (cdf + np.arange(self.n_theta)[:, None]).ravel()
+        rows = np.asarray(rows, dtype=np.intp).ravel()
+        idx = np.searchsorted(flat, rows + rng.random(rows.size), side="right")
+        i = np.clip(idx - rows * cdf.shape[1], 0, cdf.shape[1] - 1)
+        x = self.x_edges[i] + rng.random(rows.size) * self.dx
+        return x * self.scale
 
     def marginal_x(self) -> np.ndarray:
         """p(x) on the x bin centres, marginal over theta (before the tail continuation)."""
@@ -197,9 +231,135 @@ def _subsample_for_bandwidth(n: int, rng_seed: int = 0, cap: int = 200_000) -> n
     return slice(0, None, n // cap)
 
 
+class ContactBinner:
+    """Accumulates weighted contacts on the density grid, chunk by chunk.
+
+    The solvers bin millions of candidate contacts per iteration; adding them
+    in chunks keeps every temporary array small (large fresh arrays cost page
+    faults on every allocation) and the memory bounded.
+
+    Parameters
+    ----------
+    symmetry : Symmetry
+    grid : GridSpec
+    scale : float
+        Force unit sigma (the weighted mean force, known before binning).
+    """
+
+    spread_cap = 200_000
+
+    def __init__(self, symmetry: Symmetry, grid: GridSpec, scale: float) -> None:
+        if not np.isfinite(scale) or scale <= 0:
+            raise FloatingPointError(f"density scale must be positive and finite, got {scale}")
+        self.symmetry, self.grid, self.scale = symmetry, grid, float(scale)
+        self.one_d = symmetry.level == "isotropic"
+        self.n_th = 1 if self.one_d else grid.n_theta
+        self.period = 1.0 if self.one_d else symmetry.period
+        self.x_edges = np.linspace(0.0, grid.x_max, grid.n_x + 1)
+        self.theta_edges = np.linspace(0.0, self.period, self.n_th + 1)
+        self.hist = np.zeros(self.n_th * (grid.n_x + 1))
+        self.w_sum = 0.0
+        self.w2_sum = 0.0
+        self._spread: list[tuple[np.ndarray, np.ndarray | None, np.ndarray]] = []
+        self._spread_n = 0
+
+    def rows(self, theta_red: np.ndarray) -> np.ndarray:
+        """Grid row of each reduced angle."""
+        if self.one_d:
+            return np.zeros(np.shape(theta_red), dtype=np.intp)
+        dth = self.theta_edges[1]
+        return np.clip((np.asarray(theta_red) / dth).astype(np.intp), 0, self.n_th - 1)
+
+    def add(self, F: np.ndarray, w: np.ndarray | None, theta_red: np.ndarray | None = None,
+            rows: np.ndarray | None = None) -> None:
+        """Bin one chunk of contacts (any shapes, flattened together)."""
+        F = np.asarray(F, dtype=float).ravel()
+        w = np.ones_like(F) if w is None else np.asarray(w, dtype=float).ravel()
+        if F.shape != w.shape:
+            raise ValueError("F and weights must have the same length")
+        if not np.all(np.isfinite(F)) or not np.all(np.isfinite(w)):
+            raise FloatingPointError("non-finite force or weight passed to the density estimate")
+        x = F * (1.0 / self.scale)
+        # a last overflow column per row keeps the mass beyond x_max in the norm
+        ix = np.minimum(x * (1.0 / self.x_edges[1]), self.grid.n_x).astype(np.intp)
+        if not self.one_d:
+            r = self.rows(np.asarray(theta_red).ravel()) if rows is None else np.asarray(rows).ravel()
+            ix += r * (self.grid.n_x + 1)
+        self.hist += np.bincount(ix, weights=w, minlength=self.hist.size)
+        self.w_sum += float(w.sum())
+        self.w2_sum += float(np.dot(w, w))
+        if self._spread_n < self.spread_cap:  # enough of a sample for the bandwidth rule
+            take = slice(0, None, max(1, F.size // self.spread_cap))
+            th = None if self.one_d else np.asarray(theta_red, dtype=float).ravel()[take]
+            self._spread.append((x[take], th, w[take]))
+            self._spread_n += x[take].size
+
+    @property
+    def n_eff(self) -> float:
+        return self.w_sum ** 2 / self.w2_sum if self.w2_sum > 0 else 0.0
+
+    def finish(self, bandwidth_factor: float = 1.0, exact_sample=None) -> "DensityEstimate":
+        """Smooth, condition and continue the tail (steps 2-5 of the module recipe)."""
+        if self.w_sum <= 0:
+            raise FloatingPointError("all density weights are zero")
+        grid, one_d, n_th = self.grid, self.one_d, self.n_th
+        dx, dth = self.x_edges[1], (1.0 if one_d else self.theta_edges[1])
+        xs = np.concatenate([p[0] for p in self._spread])
+        ths = None if one_d else np.concatenate([p[1] for p in self._spread])
+        ws = np.concatenate([p[2] for p in self._spread])
+        n_eff = self.n_eff
+        h_x, h_t = _bandwidth(xs, ths, ws, n_eff, bandwidth_factor)
+        h_x = max(h_x, 0.5 * dx)
+        h_t = max(h_t, 0.5 * dth) if not one_d else 0.0
+        hist = self.hist.reshape(n_th, grid.n_x + 1)[:, :-1] / (self.w_sum * dx * dth)
+
+        # 2. smooth
+        if exact_sample is None:
+            sig = (0.0 if one_d else h_t / dth, h_x / dx)
+            modes = ("wrap" if self.symmetry.periodic else "reflect", "reflect")
+            joint = ndimage.gaussian_filter(hist, sigma=sig, mode=modes, truncate=4.0)
+        else:
+            x, th, w = exact_sample
+            joint = _exact_joint(x, th, w, self.symmetry, self.x_edges, self.theta_edges, h_x, h_t)
+        joint = np.clip(joint, 0.0, None)
+
+        # 5. where the tail starts: fewer than tail_count effective samples beyond
+        marg = joint.sum(axis=0) * dth
+        survival_mass = np.cumsum(hist.sum(axis=0)[::-1])[::-1] * dx * dth
+        count_beyond = survival_mass * n_eff
+        i_peak = int(np.argmax(marg))
+        trusted = np.nonzero(count_beyond >= grid.tail_count)[0]
+        i_tail = int(max(trusted.max() if trusted.size else i_peak + 1, i_peak + 1))
+        i_tail = min(i_tail, grid.n_x - 1)
+        xc = 0.5 * (self.x_edges[1:] + self.x_edges[:-1])
+        x_tail = float(xc[i_tail])
+        # log-linear fit of the marginal over the last stretch of trusted body
+        lo = max(i_peak + 1, i_tail - int(round(4.0 / dx)))
+        seg = slice(lo, i_tail + 1)
+        good = marg[seg] > 0
+        if good.sum() >= 3:
+            wfit = marg[seg][good]
+            slope = np.polyfit(xc[seg][good], np.log(marg[seg][good]), 1, w=np.sqrt(wfit))[0]
+            kappa = float(max(-slope, 0.05))
+        else:
+            kappa = 1.0
+
+        # 4. condition on theta
+        row_norm = joint.sum(axis=1, keepdims=True) * dx
+        row_norm[row_norm <= 0] = 1.0
+        log_cond = np.log(np.maximum(joint / row_norm, 1e-300))
+        # continuation: every row decays at kappa beyond x_tail (from its own value there)
+        beyond = xc > x_tail
+        log_cond[:, beyond] = log_cond[:, [i_tail]] - kappa * (xc[beyond] - x_tail)
+        return DensityEstimate(symmetry=self.symmetry, scale=self.scale, x_edges=self.x_edges,
+                               theta_edges=self.theta_edges, log_cond=log_cond, joint=joint, x_tail=x_tail,
+                               tail_slope=kappa, bandwidth=(h_x, h_t), n_eff=n_eff)
+
+
 def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.ndarray | None,
                      symmetry: Symmetry, *, grid: GridSpec = GridSpec(), bandwidth_factor: float = 1.0,
-                     path: str = "binned", scale: float | None = None) -> DensityEstimate:
+                     path: str = "binned", scale: float | None = None,
+                     rows: np.ndarray | None = None) -> DensityEstimate:
     """Estimate p(F | theta) from weighted contacts.
 
     Parameters
@@ -220,10 +380,21 @@ def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.nd
         ``KernelDensity`` on the reflected sample, evaluated on the grid.
     scale : float, optional
         Force unit; default the weighted mean of ``F``.
+    rows : ndarray of int, shape (m,), optional
+        Precomputed angle rows (:meth:`ContactBinner.rows`).
 
     Returns
     -------
     DensityEstimate
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from edwards_full.scene import Symmetry
+    >>> rng = np.random.default_rng(0)
+    >>> est = estimate_density(rng.exponential(1.0, 100_000), None, None, Symmetry("isotropic"))
+    >>> bool(abs(np.exp(est.log_pdf(np.array([0.0]), np.array([0.0])))[0] - 1.0) < 0.05)
+    True
     """
     if path not in ("binned", "exact"):
         raise ValueError(f"unknown density path {path!r}; choose 'binned' or 'exact'")
@@ -237,71 +408,12 @@ def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.nd
         raise FloatingPointError("non-finite force or weight passed to the density estimate")
     if w.sum() <= 0:
         raise FloatingPointError("all density weights are zero")
-    one_d = symmetry.level == "isotropic"
-    n_th = 1 if one_d else grid.n_theta
-    period = symmetry.period if not one_d else 1.0
-    th = None if one_d else np.asarray(theta_red, dtype=float).ravel()
-    sigma = float(np.average(F, weights=w)) if scale is None else float(scale)
-    x = F / sigma
-    n_eff = kish_ess(w)
-    sub = _subsample_for_bandwidth(F.size)
-    h_x, h_t = _bandwidth(x[sub], None if one_d else th[sub], w[sub], min(n_eff, F.size), bandwidth_factor)
-    x_edges = np.linspace(0.0, grid.x_max, grid.n_x + 1)
-    dx = x_edges[1]
-    th_edges = np.linspace(0.0, period, n_th + 1)
-    dth = th_edges[1]
-    h_x = max(h_x, 0.5 * dx)
-    h_t = max(h_t, 0.5 * dth) if not one_d else 0.0
-
-    # 1. bin (counts beyond x_max are kept in the norm, not on the grid)
-    ix = (x / dx).astype(np.intp)
-    on = ix < grid.n_x
-    it = np.zeros_like(ix) if one_d else np.clip((th / dth).astype(np.intp), 0, n_th - 1)
-    hist = np.bincount((it * grid.n_x + ix)[on], weights=w[on], minlength=n_th * grid.n_x)
-    hist = hist.reshape(n_th, grid.n_x) / (w.sum() * dx * (1.0 if one_d else dth))
-
-    # 2. smooth
-    if path == "binned":
-        sig = (0.0 if one_d else h_t / dth, h_x / dx)
-        modes = ("wrap" if symmetry.periodic else "reflect", "reflect")
-        joint = ndimage.gaussian_filter(hist, sigma=sig, mode=modes, truncate=4.0)
-    else:
-        joint = _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t)
-    joint = np.clip(joint, 0.0, None)
-
-    # 5. where the tail starts: fewer than tail_count effective samples beyond
-    marg = joint.sum(axis=0) * (1.0 if one_d else dth)
-    survival_mass = np.cumsum(hist.sum(axis=0)[::-1])[::-1] * dx * (1.0 if one_d else dth)
-    count_beyond = survival_mass * n_eff
-    i_peak = int(np.argmax(marg))
-    trusted = np.nonzero(count_beyond >= grid.tail_count)[0]
-    i_tail = int(max(trusted.max() if trusted.size else i_peak + 1, i_peak + 1))
-    i_tail = min(i_tail, grid.n_x - 1)
-    xc = 0.5 * (x_edges[1:] + x_edges[:-1])
-    x_tail = float(xc[i_tail])
-    # log-linear fit of the marginal over the last stretch of trusted body
-    lo = max(i_peak + 1, i_tail - int(round(4.0 / dx)))
-    seg = slice(lo, i_tail + 1)
-    good = marg[seg] > 0
-    if good.sum() >= 3:
-        wfit = marg[seg][good]
-        slope = np.polyfit(xc[seg][good], np.log(marg[seg][good]), 1, w=np.sqrt(wfit))[0]
-        kappa = float(max(-slope, 0.05))
-    else:
-        kappa = 1.0
-
-    # 4. condition on theta
-    row_norm = joint.sum(axis=1, keepdims=True) * dx
-    row_norm[row_norm <= 0] = 1.0
-    cond = joint / row_norm
-    tiny = 1e-300
-    log_cond = np.log(np.maximum(cond, tiny))
-    # continuation: every row decays at kappa beyond x_tail (from its own value there)
-    beyond = xc > x_tail
-    log_cond[:, beyond] = log_cond[:, [i_tail]] - kappa * (xc[beyond] - x_tail)
-    return DensityEstimate(symmetry=symmetry, scale=sigma, x_edges=x_edges, theta_edges=th_edges,
-                           log_cond=log_cond, joint=joint, x_tail=x_tail, tail_slope=kappa,
-                           bandwidth=(h_x, h_t), n_eff=n_eff)
+    sigma = float(np.dot(F, w) / w.sum()) if scale is None else float(scale)
+    binner = ContactBinner(symmetry, grid, sigma)
+    th = None if binner.one_d else np.asarray(theta_red, dtype=float).ravel()
+    binner.add(F, w, th, rows)
+    exact = (F / sigma, th, w) if path == "exact" else None
+    return binner.finish(bandwidth_factor, exact_sample=exact)
 
 
 def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):

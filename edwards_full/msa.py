@@ -160,7 +160,8 @@ class MSASolver:
                 j = np.clip(np.searchsorted(cw, u, side="right") - 1, lo, hi - 1)
             else:
                 j = lo + np.minimum((rng.random(n) * (hi - lo)).astype(np.intp), hi - lo - 1)
-        s, t = s_pool[j], tsum[j]
+        # a starved grain took the nearest attempted load: pull its s onto its interval's edge
+        s, t = np.clip(s_pool[j], statics.s_lo, statics.s_hi), tsum[j]
         if self.control == "rescale":
             growth = t.mean() / self.target.sum()
             t = t / growth

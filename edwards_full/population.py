@@ -31,8 +31,12 @@ def normalise_log_weights(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Kish effective sample size fraction of each row, in (0, 1].
     """
     m = np.max(logw, axis=-1, keepdims=True)
+    z = logw - m
+    # below e^-500 a weight is nothing; left in, it would make subnormal floats,
+    # which slow every later sum over the contacts by an order of magnitude
+    z[z < -500.0] = -np.inf
     with np.errstate(invalid="ignore"):
-        w = np.exp(logw - m)
+        w = np.exp(z)
     w /= w.sum(axis=-1, keepdims=True)
     ess = 1.0 / (np.sum(w * w, axis=-1) * w.shape[-1])
     return w, ess

@@ -1,0 +1,219 @@
+"""The public entry point: :func:`solve` a scene with a method, get a :class:`Solution`."""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+import xarray as xr
+
+from .config import SolverConfig
+from .fixedpoint import DriverResult, FixedPointDriver, SolverFailure
+from .full import FullSolver, FullState
+from .msa import MSASolver, MSAState, make_statics
+from .population import GrainSample
+from .scene import Scene, SceneError, Symmetry
+
+__all__ = ["solve", "Solution", "solver_for", "load_checkpoint"]
+
+
+@dataclass
+class Solution:
+    """A finished (or stopped) solve.
+
+    Attributes
+    ----------
+    scene : Scene
+    config : SolverConfig
+    seed : int
+    solver : MSASolver or FullSolver
+    result : DriverResult
+        State, pooled grains, history, convergence status.
+    """
+
+    scene: Scene
+    config: SolverConfig
+    seed: int
+    solver: Any
+    result: DriverResult
+    _dataset: xr.Dataset | None = field(default=None, repr=False)
+
+    @property
+    def converged(self) -> bool:
+        return self.result.converged
+
+    @property
+    def sample(self) -> GrainSample:
+        """The pooled grains of the iterations after convergence."""
+        return self.result.pooled
+
+    @property
+    def model_symmetry(self) -> Symmetry:
+        return getattr(self.solver, "symmetry", self.scene.symmetry())
+
+    @property
+    def dataset(self) -> xr.Dataset:
+        """Every observable, with the names of DATASET.md (computed once)."""
+        if self._dataset is None:
+            from .io import build_dataset
+
+            self._dataset = build_dataset(self)
+        return self._dataset
+
+    def to_netcdf(self, path: str | os.PathLike) -> Path:
+        from .io import write
+
+        return write(self.dataset, path)
+
+
+def solver_for(scene: Scene, config: SolverConfig, rng_fabric: np.random.Generator):
+    """Build the solver of ``config.method`` on freshly drawn grains."""
+    if config.method == "full" and scene.protocol != "exact":
+        raise SceneError("the full solver needs the exact protocol (the paper protocol is an MSTE procedure)")
+    statics = make_statics(scene, config, rng_fabric)
+    if config.method == "full":
+        return FullSolver(scene, config, statics)
+    return MSASolver(scene, config, statics, rng_fabric)
+
+
+def _start_from_dataset(ds: xr.Dataset, solver, rng: np.random.Generator):
+    """Turn a solution file into a start state for ``solver``."""
+    from .io import density_from_dataset
+
+    dens = density_from_dataset(ds)
+    if isinstance(solver, FullSolver):
+        if dens.symmetry.level != solver.symmetry.level or dens.log_cond.shape[1] != solver.config.grid.n_x \
+                or (dens.n_theta != solver.config.grid.n_theta and dens.symmetry.level != "isotropic"):
+            # re-estimate on this solver's grid from forces drawn from the stored law
+            theta = solver.statics.theta
+            F = dens.sample(dens.theta_index(dens.symmetry.reduce(theta)).ravel(), rng)
+            return solver.initial_state_from_contacts(F, theta.ravel(), None)
+        t = float(ds.attrs.get("mean_t", solver.target.sum()))
+        return FullState(dens, np.array([ds.attrs.get("lambda_x", 0.0), ds.attrs.get("lambda_y", 0.0)]),
+                         t, t * t / 4)
+    theta = solver.statics.theta if solver.scene.protocol == "exact" else solver.statics.theta[:solver.config.n_grains]
+    F = dens.sample(dens.theta_index(dens.symmetry.reduce(theta)).ravel(), rng)
+    th = theta.ravel()
+    return MSAState(np.abs(F * np.cos(th)), np.abs(F * np.sin(th)), np.zeros(2),
+                    np.log(solver._target_theta) if solver.paper else None)
+
+
+def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: int = 0, *,
+          start: str | GrainSample | xr.Dataset | None = None,
+          progress: Callable[[int, dict], None] | None = None,
+          checkpoint: str | os.PathLike | None = None, checkpoint_every: int = 5,
+          resume: str | os.PathLike | None = None) -> Solution:
+    """Solve the transport equation of ``scene`` by ``config.method``.
+
+    Parameters
+    ----------
+    scene : Scene, optional
+        Default: the paper's scene (quartered isotropy, isotropic stress, exact protocol).
+    config : SolverConfig, optional
+    seed : int
+        Root seed; ``SeedSequence(seed).spawn(2)`` gives the fabric's and the
+        iteration's generators (no global state is touched).
+    start : str, GrainSample or xarray.Dataset, optional
+        A start law name, the grains of an earlier solve, or a solution file's
+        dataset; default ``config.start``.
+    progress : callable, optional
+        ``progress(iteration, history)`` after every iteration.
+    checkpoint : path, optional
+        Write a resumable checkpoint (NetCDF) every ``checkpoint_every`` iterations.
+    resume : path, optional
+        Continue from a checkpoint written by a solve with the same scene, config and seed.
+
+    Returns
+    -------
+    Solution
+
+    Raises
+    ------
+    SolverFailure
+        The iteration broke (NaN, degenerate weights); ``err.partial`` holds
+        the history and the last state.
+    """
+    scene = Scene() if scene is None else scene
+    config = SolverConfig() if config is None else config
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    ss_fabric, ss_run = np.random.SeedSequence(int(seed)).spawn(2)
+    rng_fabric, rng = np.random.default_rng(ss_fabric), np.random.default_rng(ss_run)
+    if checkpoint is not None:
+        from .io import check_writable
+
+        check_writable(checkpoint)
+    solver = solver_for(scene, config, rng_fabric)
+    state, history = None, None
+    if resume is not None:
+        state, history, rng_state = load_checkpoint(resume, solver, scene, config, seed)
+        rng.bit_generator.state = rng_state
+    elif isinstance(start, xr.Dataset):
+        state = _start_from_dataset(start, solver, rng)
+    start_law = config.start if start is None or isinstance(start, xr.Dataset) else start
+
+    ckpt = None
+    if checkpoint is not None:
+        def ckpt(it, st, hist):
+            _write_checkpoint(checkpoint, solver, scene, config, seed, st, hist, rng)
+
+    driver = FixedPointDriver(solver, config, progress=progress, checkpoint=ckpt, checkpoint_every=checkpoint_every)
+    result = driver.run(start_law, rng, state=state, history=history)
+    return Solution(scene, config, int(seed), solver, result)
+
+
+# -- checkpoints ------------------------------------------------------------------------
+def _write_checkpoint(path, solver, scene, config, seed, state, history, rng) -> None:
+    from .io import write
+
+    n_it = len(history["residual"])
+    data = {k: ("iteration", np.asarray(v, float)) for k, v in history.items() if len(v) == n_it}
+    attrs = {"edwards_full_checkpoint": 1, "scene": scene.to_json(), "config": config.to_json(),
+             "seed": int(seed), "method": config.method, "rng_state": json.dumps(rng.bit_generator.state),
+             "lam": json.dumps(np.asarray(state.lam).tolist())}
+    if isinstance(state, FullState):
+        d = state.density
+        data["log_cond"] = (("theta_grid", "x_grid"), d.log_cond)
+        data["joint"] = (("theta_grid", "x_grid"), d.joint)
+        attrs.update(scale=d.scale, x_tail=d.x_tail, tail_slope=d.tail_slope, bw=json.dumps(list(d.bandwidth)),
+                     n_eff=d.n_eff, x_max=float(d.x_edges[-1]), period=float(d.theta_edges[-1]),
+                     symmetry=d.symmetry.level, t_mean=state.t_mean, t_var=state.t_var)
+    else:
+        data["X"] = ("contact", state.X)
+        data["Y"] = ("contact", state.Y)
+        if state.q_log is not None:
+            data["q_log"] = ("q_bin", state.q_log)
+    write(xr.Dataset(data, attrs=attrs), path)
+
+
+def load_checkpoint(path, solver, scene: Scene, config: SolverConfig, seed: int):
+    """Read a checkpoint; refuses one written for another scene, config or seed."""
+    from .density import DensityEstimate
+
+    p = Path(path)
+    if not p.exists():
+        raise FileNotFoundError(f"checkpoint {p} does not exist")
+    with xr.open_dataset(p, engine="netcdf4") as ds:
+        ds.load()
+    a = ds.attrs
+    if not a.get("edwards_full_checkpoint"):
+        raise ValueError(f"{p} is not an edwards_full checkpoint")
+    if a["scene"] != scene.to_json() or a["config"] != config.to_json() or int(a["seed"]) != int(seed):
+        raise ValueError(f"checkpoint {p} was written for another scene, config or seed")
+    history = {k: [float(x) for x in ds[k].values] for k in ds.data_vars if ds[k].dims == ("iteration",)}
+    lam = np.asarray(json.loads(a["lam"]), float)
+    if config.method == "full":
+        n_th, n_x = ds["log_cond"].shape
+        dens = DensityEstimate(symmetry=Symmetry(a["symmetry"]), scale=float(a["scale"]),
+                               x_edges=np.linspace(0.0, float(a["x_max"]), n_x + 1),
+                               theta_edges=np.linspace(0.0, float(a["period"]), n_th + 1),
+                               log_cond=ds["log_cond"].values, joint=ds["joint"].values,
+                               x_tail=float(a["x_tail"]), tail_slope=float(a["tail_slope"]),
+                               bandwidth=tuple(json.loads(a["bw"])), n_eff=float(a["n_eff"]))
+        state = FullState(dens, lam, float(a["t_mean"]), float(a["t_var"]))
+    else:
+        state = MSAState(ds["X"].values, ds["Y"].values, lam, ds["q_log"].values if "q_log" in ds else None)
+    return state, history, json.loads(a["rng_state"])

@@ -1,0 +1,294 @@
+"""The full transport solver: the exact structure factor, no MSA.
+
+From Eq. (transport), with the square root inside the delta-function integral,
+a grain with fixed angles θ has the load law
+
+    p(w | θ) ∝ Π_β P_Fθ(F_β(w, θ), θ_β)^{1/2} Ψ(w, θ) e^{-λ·w}
+
+(θ-only factors such as 1/|det A(θ)| cancel under the exact protocol).  Each
+iteration gives every grain ``k`` candidate loads: s stratified uniform on the
+grain's stable interval and t from a proposal with a known density; the
+weights
+
+    Π_β P(F_β | θ_β)^{1/2} · (t/2) / q(t | s)     (Jacobian d w_x d w_y = (t/2) ds dt)
+
+are normalised *within the grain*, so the fabric stays exactly the scene's.
+The weighted contacts of all candidates give the next estimate of P(F | θ).
+
+Proposal.  Along a ray of fixed s every force is proportional to t,
+F_β = t g_β(s), so in the exponential tail of P the target in t decays like
+exp(-κ t Σ_β g_β / 2), κ the current tail rate.  The default proposal is a
+Gamma(2) law in t per candidate with rate ``tail_safety`` times that: shape 2
+matches the target's t^1 behaviour at t -> 0 (P(0) is finite), and a
+tail_safety < 1 makes the proposal's tail heavier than the target's, so the
+weights stay bounded.  A proposal with a lighter tail is detected (the log
+weights grow along the largest t) and reported.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import special
+
+from .config import SolverConfig
+from .density import ContactBinner, DensityEstimate, estimate_density, kish_ess
+from .population import GrainSample, normalise_log_weights
+from .scene import Scene, SceneError, Symmetry
+from .start import draw_start_forces
+from .statics import GrainStatics
+from .stress import solve_tilt
+
+__all__ = ["FullSolver", "FullState", "ProposalTailWarning"]
+
+
+class ProposalTailWarning(RuntimeWarning):
+    """The proposal's tail in t is lighter than the target's: weights of unbounded variance."""
+
+
+@dataclass
+class FullState:
+    """The law the next iteration weighs candidates with.
+
+    Attributes
+    ----------
+    density : DensityEstimate
+        Current P(F | θ_reduced).
+    lam : ndarray, shape (2,)
+        Lagrange multipliers (zeros under flat rescaling).
+    t_mean, t_var : float
+        Weighted mean and variance of t at the last iteration (for the ``gamma`` proposal).
+    """
+
+    density: DensityEstimate
+    lam: np.ndarray
+    t_mean: float
+    t_var: float
+
+
+class FullSolver:
+    """One iteration of the full transport recursion.
+
+    Parameters
+    ----------
+    scene : Scene
+        Exact protocol only.
+    config : SolverConfig
+    statics : GrainStatics
+        The ``n_grains`` grains; each keeps its angles throughout.
+    """
+
+    def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
+                 rng: np.random.Generator | None = None) -> None:
+        if scene.protocol != "exact":
+            raise SceneError("the full solver keeps every grain's angles from the scene's fabric: "
+                             "use the exact protocol (the paper protocol applies to the MSTE)")
+        self.scene, self.config, self.statics = scene, config, statics
+        sym = scene.symmetry()
+        if config.model != "auto":
+            if not Symmetry(config.model).at_least(sym.level):
+                raise SceneError(f"model {config.model!r} is smaller than this scene's symmetry allows "
+                                 f"({sym.level!r}); it would impose a symmetry the scene lacks")
+            sym = Symmetry(config.model)
+        self.symmetry = sym
+        control = config.stress_control
+        if control == "auto":
+            control = "rescale" if scene.stress.isotropic else "tilt"
+        if control == "rescale" and not scene.stress.isotropic:
+            raise ValueError("flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'")
+        self.control = control
+        self.target = np.array([scene.stress.w_x, scene.stress.w_y])
+        ok = statics.stable
+        if not ok.all():
+            raise SceneError(f"{(~ok).sum()} grains have no stable interval; the full solver needs every grain stable")
+        self._theta_red = sym.reduce(statics.theta)  # (n, 4)
+        self._rows = None
+        if config.proposal == "quadrature":
+            self._setup_quadrature()
+
+    # -- state -------------------------------------------------------------------
+    def _estimate(self, F, theta_red, w, previous: DensityEstimate | None = None, rows=None) -> DensityEstimate:
+        cfg = self.config
+        new = estimate_density(F, theta_red, w, self.symmetry, grid=cfg.grid,
+                               bandwidth_factor=cfg.bandwidth_factor, path=cfg.density_path, rows=rows)
+        if previous is None or cfg.damping >= 1.0:
+            return new
+        return _mix(previous, new, cfg.damping)
+
+    def initial_state_from_contacts(self, F: np.ndarray, theta: np.ndarray, w: np.ndarray | None) -> FullState:
+        """Start from given contacts (forces, angles, weights; flattened)."""
+        dens = self._estimate(F, self.symmetry.reduce(theta), w)
+        t = self.target.sum()
+        return FullState(dens, np.zeros(2), t, t * t / 4)
+
+    def initial_state(self, start: str | GrainSample, rng: np.random.Generator) -> FullState:
+        """From a named start law (independent contacts at the grains' angles) or a solution's grains."""
+        if isinstance(start, GrainSample):
+            F, theta, w = start.contacts()
+            dens = self._estimate(F, self.symmetry.reduce(theta), w)
+            t, wt = start.t.ravel(), start.weight.ravel()
+        else:
+            n = self.statics.n
+            mean_F = 0.25 * np.pi * 0.5 * self.target.mean()
+            F = draw_start_forces(start, 4 * n, mean_F, rng)
+            dens = self._estimate(F, self._theta_red.ravel(), None)
+            t, wt = np.full(n, self.target.sum()), np.ones(n)
+        tm = float(np.average(t, weights=wt))
+        tv = float(np.average((t - tm) ** 2, weights=wt)) or tm * tm / 4
+        return FullState(dens, np.zeros(2), tm, tv)
+
+    # -- deterministic rule ---------------------------------------------------------
+    def _setup_quadrature(self) -> None:
+        cfg = self.config
+        xs, ws = np.polynomial.legendre.leggauss(cfg.quad_s)
+        taus, wt = special.roots_genlaguerre(cfg.quad_t, 1.0)  # weight tau e^-tau
+        # candidate index = i_s * quad_t + i_t
+        self._quad_u = np.repeat(0.5 * (xs + 1.0), cfg.quad_t)[None, :]
+        self._quad_tau = np.tile(taus, cfg.quad_s)[None, :]
+        self._quad_logw = (np.repeat(np.log(ws), cfg.quad_t) + np.tile(np.log(wt) + taus, cfg.quad_s))[None, :]
+
+    def _quadrature_t(self, state: FullState, G: np.ndarray):
+        """Nodes t = tau / r along every ray, r matched to the current force tail.
+
+        Returns t and "log q" such that log w = 0.5 sum log P + log(t/2) - log q is
+        the log of the node's share of the grain's load integral.
+        """
+        kappa = state.density.tail_slope / state.density.scale
+        r = 0.8 * 0.5 * kappa * G  # a little slower than the tail: e^tau P^(1/2)... stays bounded
+        t = self._quad_tau / r
+        # int dt (t/2) f(t) = 1/(2 r^2) int dtau tau e^-tau [e^tau f(tau/r)]; log(t/2) is added by the caller
+        logq = -(self._quad_logw - 2.0 * np.log(r) - np.log(2.0)) + np.log(0.5 * t)
+        return t, logq
+
+    # -- proposal -----------------------------------------------------------------
+    def _propose_t(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
+        """Draw t per candidate; returns t and log q(t | s), shapes like G."""
+        cfg = self.config
+        if cfg.proposal in ("ray-gamma", "light-tail"):
+            kappa = state.density.tail_slope / state.density.scale  # tail rate of P(F), per force unit
+            factor = 2.0 if cfg.proposal == "light-tail" else cfg.tail_safety
+            rate = factor * 0.5 * kappa * G
+            shape = 2.0
+        else:  # one Gamma law in t fitted to the last iteration, rate widened by tail_safety
+            shape = max(state.t_mean ** 2 / state.t_var, 1.0)
+            rate = np.full_like(G, cfg.tail_safety * shape / state.t_mean)
+        t = rng.gamma(shape, 1.0, size=G.shape) / rate
+        logq = shape * np.log(rate) + (shape - 1.0) * np.log(t) - rate * t - special.gammaln(shape)
+        return t, logq
+
+    # -- one iteration -----------------------------------------------------------------
+    chunk = 32_768  # grains per chunk: temporaries of (chunk, k, 4) stay small and in cache
+
+    def step(self, state: FullState, rng: np.random.Generator) -> tuple[FullState, GrainSample, dict]:
+        cfg, st = self.config, self.statics
+        n = st.n
+        quad = cfg.proposal == "quadrature"
+        k = cfg.quad_s * cfg.quad_t if quad else cfg.k
+        dens = state.density
+        if self._rows is None:  # the grid is fixed by config and symmetry; angles never change
+            self._rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
+        # pass 1: candidates and their log weights, chunk by chunk
+        s = np.empty((n, k))
+        t = np.empty((n, k))
+        G = np.empty((n, k))
+        logw = np.empty((n, k))
+        for c in range(0, n, self.chunk):
+            sl = slice(c, min(c + self.chunk, n))
+            m = sl.stop - sl.start
+            if quad:
+                u = np.broadcast_to(self._quad_u, (m, k))
+            else:  # stratified s: each candidate is marginally uniform on the stable interval
+                u = (np.arange(k)[None, :] + rng.random((m, k))) / k
+            s_c = st.s_lo[sl, None] + u * st.width[sl, None]
+            g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])  # forces per unit t
+            G_c = g.sum(axis=-1)
+            if quad:
+                t_c, logq = self._quadrature_t(state, G_c)
+            else:
+                t_c, logq = self._propose_t(state, G_c, rng)
+            logp = dens.log_pdf_rows(t_c[..., None] * g, self._rows[sl])
+            logw[sl] = 0.5 * logp.sum(axis=-1) + np.log(0.5 * t_c) - logq
+            s[sl], t[sl], G[sl] = s_c, t_c, G_c
+        if not np.all(np.isfinite(logw)):
+            raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
+        w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
+        lam = state.lam
+        if self.control == "tilt":
+            lam = self._solve_lambda(lam, logw, w_x, w_y)
+            logw -= lam[0] * w_x + lam[1] * w_y
+        W, ess = normalise_log_weights(logw)
+        diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()),
+                    ess_global=float(kish_ess(W) / (n * k)),
+                    tail_log_weight_slope=_tail_slope(logw, t * G * (0.5 * dens.tail_slope / dens.scale)),
+                    tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]))
+        if self.control == "rescale":
+            growth = float(np.sum(W * t) / n / self.target.sum())
+            t /= growth
+            diag["growth"] = growth
+        # pass 2: bin the weighted contacts of every candidate
+        mean_F = float(np.sum(W * t * G) / (4 * n))
+        binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
+        for c in range(0, n, self.chunk):
+            sl = slice(c, min(c + self.chunk, n))
+            g = 0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :])
+            shape = g.shape
+            binner.add(t[sl, :, None] * g, np.broadcast_to(W[sl, :, None], shape),
+                       np.broadcast_to(self._theta_red[sl, None, :], shape),
+                       np.broadcast_to(self._rows[sl], shape))
+        if cfg.density_path == "exact":  # reference path: scikit-learn on every contact (small n only)
+            Fc = (t[..., None] * st.ray(s)).ravel()
+            shape = (n, k, 4)
+            new_dens = estimate_density(Fc, np.broadcast_to(self._theta_red[:, None, :], shape).ravel(),
+                                        np.broadcast_to(W[..., None], shape).ravel(), self.symmetry,
+                                        grid=cfg.grid, bandwidth_factor=cfg.bandwidth_factor, path="exact",
+                                        scale=mean_F)
+        else:
+            new_dens = binner.finish(cfg.bandwidth_factor)
+        if cfg.damping < 1.0:
+            new_dens = _mix(dens, new_dens, cfg.damping)
+        tm = float(np.sum(W * t) / n)
+        tv = float(np.sum(W * (t - tm) ** 2) / n)
+        sample = GrainSample(st, s, t, W)
+        return FullState(new_dens, lam, tm, tv), sample, diag
+
+    def _solve_lambda(self, lam0, logw, w_x, w_y):
+        def moments(lam):
+            W, _ = normalise_log_weights(logw - (lam[0] * w_x + lam[1] * w_y))
+            mx, my = np.sum(W * w_x, axis=1), np.sum(W * w_y, axis=1)
+            cxx = np.sum(W * w_x * w_x, axis=1) - mx * mx
+            cxy = np.sum(W * w_x * w_y, axis=1) - mx * my
+            cyy = np.sum(W * w_y * w_y, axis=1) - my * my
+            return (np.array([mx.mean(), my.mean()]),
+                    np.array([[cxx.mean(), cxy.mean()], [cxy.mean(), cyy.mean()]]))
+
+        lam, _ = solve_tilt(moments, tuple(self.target), tuple(lam0))
+        return lam
+
+
+def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
+    """Slope of the log weight against the scaled ray force z over the top 1 % of z.
+
+    With a proposal heavier than the target, log w falls along the tail (slope < 0);
+    with a lighter one it grows (slope > 0) and the weights' variance is unbounded.
+    """
+    z, lw = z.ravel(), logw.ravel()
+    cut = np.quantile(z, q)
+    sel = z >= cut
+    if sel.sum() < 20:
+        return float("nan")
+    zz, ll = z[sel], lw[sel]
+    zc = zz - zz.mean()
+    return float(np.dot(zc, ll - ll.mean()) / np.dot(zc, zc))
+
+
+def _mix(old: DensityEstimate, new: DensityEstimate, alpha: float) -> DensityEstimate:
+    """Damped update (1 - alpha) old + alpha new of the conditional density, on the new grid."""
+    x_new = new.x_centers * new.scale
+    p_old = np.exp(np.stack([old.log_pdf(x_new, np.full_like(x_new, th)) for th in new.theta_centers]))
+    p_new = np.exp(new.log_cond) / new.scale
+    mixed = (1 - alpha) * p_old + alpha * p_new
+    log_cond = np.log(np.maximum(mixed * new.scale, 1e-300))
+    return DensityEstimate(symmetry=new.symmetry, scale=new.scale, x_edges=new.x_edges,
+                           theta_edges=new.theta_edges, log_cond=log_cond, joint=new.joint,
+                           x_tail=new.x_tail, tail_slope=(1 - alpha) * old.tail_slope + alpha * new.tail_slope,
+                           bandwidth=new.bandwidth, n_eff=new.n_eff)

@@ -1,0 +1,819 @@
+"""Figures of a solution Dataset (Results and Discussion of Metzger, PRE 70, 051303, 2004).
+
+Every ``plot_*`` function takes a solution :class:`xarray.Dataset` with the
+names of ``DATASET.md`` (``f``, ``P_f``, ``fx``, ``P_fx``, ``rotation``,
+``w``, ``P_w``, ``s``, ``Psi_bar``, ``Psi_bar_density``, ``s_st``, ``t``,
+``P_st``, ``s_c``, ``F1``, ``C_F``, ``theta_red``, ``P_theta``, the
+per-iteration diagnostics and the scalar ``fit_*`` variables), returns the
+:class:`matplotlib.figure.Figure`, and, when ``path`` is given, writes a PNG
+at 120 dpi and closes the figure.
+
+Figures are built as bare :class:`~matplotlib.figure.Figure` objects on an
+Agg canvas, so nothing is ever shown interactively and the caller's pyplot
+backend is left alone.  Missing optional variables and missing or NaN fits
+are tolerated: the corresponding curve is skipped (a panel whose data are
+absent says so in place of the plot).
+
+Paper figures reproduced: ``plot_pf`` (Fig. vectorPDF), ``plot_px``
+(Fig. CartesianPDF), ``plot_pw`` (Fig. weight), ``plot_psi``
+(Fig. GrainFactor), ``plot_pst`` (Fig. StructureFactor, as marginals of
+P_st), ``plot_cf`` (Fig. FMCondS1) and ``plot_overlay`` (Fig. compare).
+"""
+from __future__ import annotations
+
+import math
+from fractions import Fraction
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import xarray as xr
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from . import observables as ob
+
+__all__ = [
+    "plot_pf", "plot_px", "plot_pw", "plot_psi", "plot_pst", "plot_cf",
+    "plot_convergence", "plot_ptheta", "plot_solution", "plot_overlay",
+]
+
+DPI = 120
+PathLike = str | Path
+
+_ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
+
+
+# ----------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------
+
+def _new_figure(figsize: tuple[float, float] = (6.0, 4.5)) -> Figure:
+    """A bare Figure attached to an Agg canvas (no pyplot, nothing shown)."""
+    fig = Figure(figsize=figsize, layout="constrained")
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _finish(fig: Figure, path: PathLike | None) -> Figure:
+    """Save ``fig`` as PNG at :data:`DPI` if ``path`` is given, then release it."""
+    if path is not None:
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(path, dpi=DPI, format="png")
+        # "closing": a bare Figure is not registered with pyplot, so there is no
+        # window or global state to release; it is freed with its last reference.
+    return fig
+
+
+def _var(ds: xr.Dataset, name: str) -> xr.DataArray | None:
+    """The variable ``name`` if present and not all-NaN, else None."""
+    if name not in ds.variables:
+        return None
+    da = ds[name]
+    try:
+        if da.size == 0 or not np.isfinite(np.asarray(da.values, float)).any():
+            return None
+    except (TypeError, ValueError):
+        return None
+    return da
+
+
+def _scalar(ds: xr.Dataset, name: str) -> float | None:
+    """Scalar variable (or attribute) ``name`` as a finite float, else None."""
+    val = None
+    if name in ds.variables:
+        val = ds[name].values
+    elif name in ds.attrs:
+        val = ds.attrs[name]
+    if val is None:
+        return None
+    try:
+        x = float(np.asarray(val, float).ravel()[0])
+    except (TypeError, ValueError, IndexError):
+        return None
+    return x if math.isfinite(x) else None
+
+
+def _params(ds: xr.Dataset, names: Sequence[str]) -> tuple[float, ...] | None:
+    """All of the scalars ``names`` (see :func:`_scalar`), or None if any is missing."""
+    vals = [_scalar(ds, n) for n in names]
+    return None if any(v is None for v in vals) else tuple(vals)  # type: ignore[arg-type]
+
+
+def _xy(ds: xr.Dataset, name: str, dim: str | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """(coordinate, values) of a 1-d variable, or None if it is missing."""
+    da = _var(ds, name)
+    if da is None or da.ndim != 1:
+        return None
+    dim = dim or da.dims[0]
+    x = np.asarray(da[dim].values if dim in da.coords else np.arange(da.size), float)
+    return x, np.asarray(da.values, float)
+
+
+def _positive(y: np.ndarray) -> np.ndarray:
+    """Copy of y with non-positive / non-finite entries set to NaN (for log axes)."""
+    y = np.array(y, float)
+    y[~(np.isfinite(y) & (y > 0))] = np.nan
+    return y
+
+
+def _log_ylim(ax: Axes, *ys: np.ndarray, pad: float = 3.0) -> None:
+    """Limit a log y axis to the positive range of the data ``ys`` (fits may run far below)."""
+    vals = np.concatenate([np.asarray(y, float).ravel() for y in ys]) if ys else np.array([])
+    vals = vals[np.isfinite(vals) & (vals > 0)]
+    if vals.size:
+        ax.set_ylim(vals.min() / pad, vals.max() * pad)
+
+
+def _label(ds: xr.Dataset) -> str:
+    """Short description of a solution from its attrs (method, protocol, grains)."""
+    parts = []
+    for key, fmt in (("method", "{}"), ("fabric_protocol", "fabric {}"), ("n_grains", "N = {}")):
+        if key in ds.attrs:
+            parts.append(fmt.format(ds.attrs[key]))
+    conv = ds.attrs.get("converged")
+    if conv is not None:
+        try:
+            if not int(conv):
+                parts.append("not converged")
+        except (TypeError, ValueError):
+            pass
+    return ", ".join(parts)
+
+
+def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
+    lab = _label(ds)
+    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9)
+
+
+def _missing(ax: Axes, what: str) -> None:
+    """Mark an axes whose data are absent from the solution."""
+    ax.text(0.5, 0.5, f"{what}\nnot in this solution", ha="center", va="center",
+            transform=ax.transAxes, color="0.4")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def _widths(x: np.ndarray) -> np.ndarray:
+    """Cell widths of a grid of centres (uniform or not)."""
+    x = np.asarray(x, float)
+    if x.size < 2:
+        return np.ones_like(x)
+    return np.abs(np.gradient(x))
+
+
+def _rotation_label(phi: float) -> str:
+    """Angle in units of pi, e.g. ``0``, ``π/6``, ``π/4``."""
+    fr = Fraction(phi / math.pi).limit_denominator(48)
+    if abs(float(fr) * math.pi - phi) > 1e-6:
+        return f"{phi:.3f}"
+    if fr == 0:
+        return "0"
+    num = "" if fr.numerator == 1 else str(fr.numerator)
+    return f"{num}π" if fr.denominator == 1 else f"{num}π/{fr.denominator}"
+
+
+def _rotation_style(phi: float) -> str:
+    for ref, ls in _ROTATION_STYLES:
+        if math.isclose(phi, ref, abs_tol=1e-6):
+            return ls
+    return "-."
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.3g}"
+
+
+def _powerlaw_amplitude(f: np.ndarray, P: np.ndarray, alpha: float,
+                        window: tuple[float, float] = (0.2, 0.9)) -> float | None:
+    """Prefactor A of A f^alpha matched to the data in log space over ``window``."""
+    sel = (f >= window[0]) & (f <= window[1]) & np.isfinite(P) & (P > 0)
+    if sel.sum() < 2:
+        sel = (f > 0) & (f < 1) & np.isfinite(P) & (P > 0)
+    if not sel.any():
+        return None
+    return float(np.exp(np.mean(np.log(P[sel]) - alpha * np.log(f[sel]))))
+
+
+def _pst_marginals(s: np.ndarray, t: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P_s(s), P_t(t)) of a gridded joint density P(s, t) (rectangle rule)."""
+    P = np.nan_to_num(np.asarray(P, float))
+    return P @ _widths(t), _widths(s) @ P
+
+
+def _pst_arrays(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    da = _var(ds, "P_st")
+    if da is None or da.ndim != 2:
+        return None
+    sdim = "s_st" if "s_st" in da.dims else da.dims[0]
+    tdim = "t" if "t" in da.dims else da.dims[1]
+    da = da.transpose(sdim, tdim)
+    return (np.asarray(da[sdim].values, float), np.asarray(da[tdim].values, float),
+            np.asarray(da.values, float))
+
+
+def _pf_inset(ax: Axes, f: np.ndarray, P: np.ndarray, ds: xr.Dataset | None = None,
+              fit: tuple[float, ...] | None = None) -> Axes:
+    """Log-log inset of P_f below f = 1 (with the f^alpha power law when fitted)."""
+    ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
+    sel = (f > 0) & (f < 1)
+    Pm = _positive(P)
+    ins.loglog(f[sel], Pm[sel], "o", ms=2.5, color="k", mfc="none")
+    if fit is not None:
+        ff = np.geomspace(max(f[sel].min(), 1e-3) if sel.any() else 1e-2, 1.0, 200)
+        ins.loglog(ff, _positive(ob.chicago_law(ff, *fit)), "-", color="C0", lw=1)
+    alpha = _scalar(ds, "fit_powerlaw_alpha") if ds is not None else None
+    if alpha is not None and sel.any():
+        A = _powerlaw_amplitude(f, P, alpha)
+        if A is not None:
+            ff = np.geomspace(max(f[sel].min(), 1e-3), 1.0, 50)
+            ins.loglog(ff, A * ff ** alpha, "--", color="C3", lw=1, label=rf"$f^{{{alpha:.2f}}}$")
+            ins.legend(fontsize=7, loc="lower right", frameon=False)
+    _log_ylim(ins, Pm[sel])
+    ins.set_xlabel("$f$", fontsize=7, labelpad=1)
+    ins.tick_params(labelsize=7)
+    return ins
+
+
+# ----------------------------------------------------------------------------
+# single-solution figures
+# ----------------------------------------------------------------------------
+
+def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """P_f(f) on linear axes with the Chicago fit and a log-log inset below f = 1 (Fig. vectorPDF).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Solution with ``f`` and ``P_f``; optional ``fit_chicago_{a,b,c,d}``
+        (smooth curve, Eq. chicagofit), ``fit_powerlaw_alpha`` (dashed
+        f^alpha in the inset, its prefactor matched to the data over
+        0.2 < f < 0.9) and ``fit_tail_decay`` (quoted in the legend).
+    path : str or Path, optional
+        Where to write the PNG.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    data = _xy(ds, "P_f")
+    if data is None:
+        _missing(ax, "P_f")
+        return _finish(fig, path)
+    f, P = data
+    ax.plot(f, P, "o", ms=2.5, color="k", mfc="none", label="transport solution")
+    fit = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
+    if fit is not None:
+        ff = np.linspace(0.0, f.max(), 400)
+        a, b, c, d = fit
+        ax.plot(ff, ob.chicago_law(ff, *fit), "-", color="C0",
+                label=rf"$a(1-be^{{-cf^2}})e^{{-df}}$: a={_fmt(a)}, b={_fmt(b)}, c={_fmt(c)}, d={_fmt(d)}")
+    kappa = _scalar(ds, "fit_tail_decay")
+    if kappa is not None:
+        ax.plot([], [], " ", label=rf"tail decay $\kappa$ = {_fmt(kappa)}")
+    ax.set_xlabel(r"$f = F/\langle F\rangle$")
+    ax.set_ylabel(r"$P_f(f)$")
+    ax.set_xlim(0, f.max())
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=7, loc="lower left", frameon=False)
+    _pf_inset(ax, f, P, ds, fit)
+    _title(ax, ds, "Contact force magnitude")
+    return _finish(fig, path)
+
+
+def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Semilog P_x(f_x) with the Bessel fit and the isotropic transform of P_f (Fig. CartesianPDF).
+
+    Curves: the data ``P_fx``; Eq. besselfit with ``fit_bessel_{a1,a2,beta}``
+    (a0 = 2); Eq. integral applied to the solution's own ``P_f``
+    (:func:`observables.px_from_pf_normalised`); and, when the Chicago fit is
+    present, Eq. integral of that fit (the paper's smooth curve).  The inset
+    (semilog) shows f_x < 1.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    data = _xy(ds, "P_fx")
+    if data is None:
+        _missing(ax, "P_fx")
+        return _finish(fig, path)
+    fx, P = data
+    curves: list[tuple[np.ndarray, np.ndarray, str, str, str]] = []
+    x0 = float(fx.min()) if fx.min() > 0 else 0.25 * float(np.min(_widths(fx)))
+    xx = np.linspace(x0, fx.max(), 300)
+    bes = _params(ds, ("fit_bessel_a1", "fit_bessel_a2", "fit_bessel_beta"))
+    if bes is not None:
+        a1, a2, beta = bes
+        curves.append((xx, ob.bessel_x_law(xx, a1, a2, beta), "-", "C0",
+                       rf"$C_1\sum a_n f_x^n K_n(\beta f_x)$: $a_1$={_fmt(a1)}, $a_2$={_fmt(a2)}, "
+                       rf"$\beta$={_fmt(beta)}"))
+    pf = _xy(ds, "P_f")
+    if pf is not None:
+        f, Pf = pf
+        try:
+            good = np.isfinite(Pf)
+            Px, _ = ob.px_from_pf_normalised(f, np.where(good, Pf, 0.0), xx)
+            curves.append((xx, Px, "--", "C2", r"Eq. integral of $P_f$ (solution)"))
+        except Exception:  # noqa: BLE001 - a failed transform only drops its curve
+            pass
+        chi = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
+        if chi is not None:
+            try:
+                top = max(4.0 * float(f.max()), 20.0)
+                fg = (np.arange(4000) + 0.5) * (top / 4000)  # uniform centres, tail kept
+                Px, _ = ob.px_from_pf_normalised(fg, ob.chicago_law(fg, *chi), xx)
+                curves.append((xx, Px, ":", "C1", r"Eq. integral of the Chicago fit"))
+            except Exception:  # noqa: BLE001
+                pass
+    for target, inset in ((ax, False), (ax.inset_axes([0.5, 0.5, 0.46, 0.45]), True)):
+        sel = fx < 1.0 if inset else np.ones_like(fx, bool)
+        target.semilogy(fx[sel], _positive(P[sel]), "o", ms=2.5, color="k", mfc="none",
+                        label="transport solution")
+        for x, y, ls, col, lab in curves:
+            m = x < 1.0 if inset else np.ones_like(x, bool)
+            target.semilogy(x[m], _positive(y[m]), ls, color=col, lw=1.2, label=lab)
+        _log_ylim(target, _positive(P[sel]), pad=2.0 if inset else 3.0)
+        if inset:
+            target.set_xlim(0, 1)
+            target.set_xlabel("$f_x$", fontsize=7, labelpad=1)
+            target.tick_params(labelsize=7)
+    ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
+    ax.set_ylabel(r"$P_x(f_x)$")
+    ax.set_xlim(0, fx.max())
+    ax.legend(fontsize=7, loc="lower left", frameon=False)
+    _title(ax, ds, "Cartesian force component")
+    return _finish(fig, path)
+
+
+def _pw_rows(ds: xr.Dataset) -> list[tuple[float, np.ndarray, np.ndarray]]:
+    """(rotation, w, P_w) for every rotation of the solution."""
+    da = _var(ds, "P_w")
+    if da is None:
+        return []
+    if "rotation" not in da.dims:
+        da = da.expand_dims(rotation=[0.0])
+    da = da.transpose("rotation", ...)
+    wdim = [d for d in da.dims if d != "rotation"][0]
+    w = np.asarray(da[wdim].values, float)
+    rot = np.asarray(da["rotation"].values, float) if "rotation" in da.coords else np.zeros(da.sizes["rotation"])
+    return [(float(r), w, np.asarray(da.values[i], float)) for i, r in enumerate(rot)]
+
+
+def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Semilog P_w(w) per axis rotation with the w^alpha e^{-beta w} fit at rotation 0 (Fig. weight).
+
+    Rotation 0 solid, pi/6 dotted, pi/4 dashed (others dash-dot).  The fit
+    ``fit_pw_A`` w^``fit_pw_alpha`` exp(-``fit_pw_beta`` w) is drawn in colour
+    over the rotation-0 data.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    rows = _pw_rows(ds)
+    if not rows:
+        _missing(ax, "P_w")
+        return _finish(fig, path)
+    for phi, w, P in rows:
+        ax.semilogy(w, _positive(P), _rotation_style(phi), color="k", lw=1.2,
+                    label=f"rotation {_rotation_label(phi)}")
+    fit = _params(ds, ("fit_pw_A", "fit_pw_alpha", "fit_pw_beta"))
+    if fit is not None:
+        A, alpha, beta = fit
+        ww = np.linspace(0.0, rows[0][1].max(), 400)[1:]
+        ax.semilogy(ww, _positive(ob.pw_law(ww, A, alpha, beta)), "-", color="C3", lw=1,
+                    label=rf"$A w^\alpha e^{{-\beta w}}$: $\alpha$={_fmt(alpha)}, $\beta$={_fmt(beta)}")
+    _log_ylim(ax, *[_positive(P) for _, _, P in rows])
+    ax.set_xlim(0, max(w.max() for _, w, _ in rows))
+    ax.set_xlabel(r"$w = w_x/\langle w_x\rangle$")
+    ax.set_ylabel(r"$P_w(w)$")
+    ax.legend(fontsize=8, loc="lower left", frameon=False)
+    _title(ax, ds, "Cartesian load per grain")
+    return _finish(fig, path)
+
+
+def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Grain factor density with the Gaussian fit sqrt(c/pi) e^{-c s^2} (Fig. GrainFactor).
+
+    Uses ``Psi_bar_density``; falls back to ``Psi_bar`` normalised to unit
+    integral on its grid.  The fit uses ``fit_psi_c``.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    data = _xy(ds, "Psi_bar_density")
+    if data is None:
+        raw = _xy(ds, "Psi_bar")
+        if raw is not None:
+            s, y = raw
+            norm = float(np.nansum(y * _widths(s)))
+            data = (s, y / norm) if norm > 0 else None
+    if data is None:
+        _missing(ax, "Psi_bar")
+        return _finish(fig, path)
+    s, y = data
+    ax.plot(s, y, "o", ms=3, color="k", mfc="none", label=r"$\overline{\Psi}_s(s)$, unit integral")
+    c = _scalar(ds, "fit_psi_c")
+    if c is not None and c > 0:
+        ss = np.linspace(-1.0, 1.0, 401)
+        ax.plot(ss, np.sqrt(c / np.pi) * np.exp(-c * ss * ss), "-", color="C0",
+                label=rf"$\sqrt{{c/\pi}}\,e^{{-cs^2}}$, c = {_fmt(c)}")
+    ax.set_xlim(-1, 1)
+    ax.set_ylim(bottom=0)
+    ax.set_xlabel("$s$")
+    ax.set_ylabel(r"$\overline{\Psi}_s(s)$ (normalised)")
+    ax.legend(fontsize=8, loc="upper right", frameon=False)
+    _title(ax, ds, "Grain factor")
+    return _finish(fig, path)
+
+
+def _pst_fit(ds: xr.Dataset) -> tuple[float, float, float, float] | None:
+    return _params(ds, ("fit_pst_A", "fit_pst_p", "fit_pst_q", "fit_pst_c"))  # type: ignore[return-value]
+
+
+def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Joint P_st(s, t) as an image and its marginals with the fitted law (Fig. StructureFactor).
+
+    Left: P_st over (s, t/<t>), fit contours overlaid when fitted.  Right:
+    the t marginal (semilog, top) and the s marginal (linear, bottom); the
+    fit A cos(pi s/2) t^p e^{-q t} e^{-c s^2} (``fit_pst_{A,p,q,c}``) is
+    marginalised numerically on the same grid.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure((10.0, 4.5))
+    arr = _pst_arrays(ds)
+    if arr is None:
+        _missing(fig.add_subplot(), "P_st")
+        return _finish(fig, path)
+    s, t, P = arr
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
+    ax_img = fig.add_subplot(gs[:, 0])
+    ax_t = fig.add_subplot(gs[0, 1])
+    ax_s = fig.add_subplot(gs[1, 1])
+    mesh = ax_img.pcolormesh(s, t, P.T, shading="nearest", cmap="viridis")
+    fig.colorbar(mesh, ax=ax_img, label=r"$P_{st}(s,t)$")
+    fit = _pst_fit(ds)
+    model = None
+    if fit is not None:
+        model = ob.pst_law(s[:, None], t[None, :], *fit)
+        if np.isfinite(model).all() and model.max() > 0:
+            levels = model.max() * np.array([0.1, 0.3, 0.5, 0.7, 0.9])
+            ax_img.contour(s, t, model.T, levels=levels, colors="w", linewidths=0.7, linestyles="--")
+        else:
+            model = None
+    ax_img.set_xlabel("$s$")
+    ax_img.set_ylabel(r"$t/\langle t\rangle$")
+    _title(ax_img, ds, r"$P_{st}$" + (" (dashed: fit)" if model is not None else ""))
+
+    Ps, Pt = _pst_marginals(s, t, P)
+    ax_t.semilogy(t, _positive(Pt), "o", ms=2.5, color="k", mfc="none", label="solution")
+    ax_s.plot(s, Ps, "o", ms=2.5, color="k", mfc="none", label="solution")
+    if model is not None:
+        A, p, q, c = fit  # type: ignore[misc]
+        Ms, Mt = _pst_marginals(s, t, model)
+        ax_t.semilogy(t, _positive(Mt), "-", color="C0",
+                      label=rf"fit: $t^{{{p:.2f}}}e^{{-{q:.2f}t}}$")
+        ax_s.plot(s, Ms, "-", color="C0", label=rf"fit: $\cos(\pi s/2)e^{{-{c:.2f}s^2}}$")
+    _log_ylim(ax_t, _positive(Pt))
+    ax_t.set_xlabel(r"$t/\langle t\rangle$")
+    ax_t.set_ylabel(r"$\int P_{st}\,ds$")
+    ax_s.set_xlabel("$s$")
+    ax_s.set_ylabel(r"$\int P_{st}\,dt$")
+    ax_s.set_ylim(bottom=0)
+    for a in (ax_t, ax_s):
+        a.legend(fontsize=7, frameon=False)
+    return _finish(fig, path)
+
+
+def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Conditional force law C_F(F | s, t = 1) as a grey-scale image, white = high (Fig. FMCondS1).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        Needs ``C_F`` on (``s_c``, ``F1``).
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure((6.0, 4.8))
+    ax = fig.add_subplot()
+    da = _var(ds, "C_F")
+    if da is None or da.ndim != 2:
+        _missing(ax, "C_F")
+        return _finish(fig, path)
+    sdim = "s_c" if "s_c" in da.dims else da.dims[0]
+    fdim = "F1" if "F1" in da.dims else da.dims[1]
+    da = da.transpose(sdim, fdim)
+    s = np.asarray(da[sdim].values, float)
+    F = np.asarray(da[fdim].values, float)
+    C = np.ma.masked_invalid(np.asarray(da.values, float))
+    mesh = ax.pcolormesh(s, F, C.T, shading="nearest", cmap="gray")
+    fig.colorbar(mesh, ax=ax, label=r"$C_F(F\mid s, t=1)$")
+    ax.set_xlabel("$s$")
+    ax.set_ylabel("$F_1$")
+    _title(ax, ds, r"Force on contact 1 given $s$, $t = 1$")
+    return _finish(fig, path)
+
+
+def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Residual, lag residual and noise floor vs iteration (log y), ESS on a twin axis.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        ``residual``, optional ``residual_lag``, ``noise_floor``, ``ess`` on
+        ``iteration``.  ``wall_time`` (last value) is quoted in the title.
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    styles = (("residual", "-o", "C0", "residual"),
+              ("residual_lag", "-s", "C1", "lag residual"),
+              ("noise_floor", "--", "0.4", "noise floor"))
+    drawn = []
+    for name, ls, col, lab in styles:
+        xy = _xy(ds, name)
+        if xy is None:
+            continue
+        it, y = xy
+        ax.semilogy(it, _positive(y), ls, color=col, ms=3, lw=1.2, label=lab)
+        drawn.append(_positive(y))
+    handles, labels = ax.get_legend_handles_labels()
+    ess = _xy(ds, "ess")
+    if ess is not None:
+        tw = ax.twinx()
+        tw.plot(ess[0], ess[1], ":^", color="C2", ms=3, lw=1, label="ESS fraction")
+        tw.set_ylim(0, 1.05)
+        tw.set_ylabel("ESS fraction", color="C2")
+        tw.tick_params(axis="y", colors="C2")
+        h2, l2 = tw.get_legend_handles_labels()
+        handles, labels = handles + h2, labels + l2
+    if not drawn and ess is None:
+        _missing(ax, "convergence history")
+        return _finish(fig, path)
+    if drawn:
+        _log_ylim(ax, *drawn, pad=2.0)
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("residual")
+    ax.legend(handles, labels, fontsize=8, loc="upper right", frameon=False)
+    text = "Convergence"
+    wt = _xy(ds, "wall_time")
+    if wt is not None and np.isfinite(wt[1]).any():
+        text += f" ({np.nanmax(wt[1]):.3g} s)"
+    _title(ax, ds, text)
+    return _finish(fig, path)
+
+
+def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
+    """Collapsed contact-angle law of the output grains (mean 1) with the +-2 % band about 1.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        ``P_theta`` on ``theta_red``.
+    path : str or Path, optional
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    data = _xy(ds, "P_theta")
+    if data is None:
+        _missing(ax, "P_theta")
+        return _finish(fig, path)
+    th, y = data
+    ax.axhspan(0.98, 1.02, color="C0", alpha=0.15, lw=0, label=r"$\pm 2\,\%$")
+    ax.axhline(1.0, color="C0", lw=0.8)
+    ax.plot(th, y, "-o", ms=2.5, color="k", lw=1, label=r"$P_\theta$ / mean")
+    finite = y[np.isfinite(y)]
+    dev = float(np.max(np.abs(finite - 1.0))) if finite.size else 0.0
+    half = max(0.05, 1.3 * dev)
+    ax.set_ylim(1 - half, 1 + half)
+    ax.set_xlim(th.min(), th.max())
+    ax.set_xlabel(r"reduced contact angle $\theta$ (rad)")
+    ax.set_ylabel(r"$P_\theta(\theta)$ (flat = 1)")
+    ax.legend(fontsize=8, loc="upper right", frameon=False)
+    _title(ax, ds, f"Output contact angles (max |dev| {100 * dev:.2g} %)")
+    return _finish(fig, path)
+
+
+_SOLUTION_FIGURES = (
+    ("pf.png", plot_pf), ("px.png", plot_px), ("pw.png", plot_pw), ("psi.png", plot_psi),
+    ("pst.png", plot_pst), ("cf.png", plot_cf), ("convergence.png", plot_convergence),
+    ("ptheta.png", plot_ptheta),
+)
+
+
+def plot_solution(ds: xr.Dataset, outdir: PathLike) -> list[Path]:
+    """Write every single-solution figure into ``outdir`` (created if needed).
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+    outdir : str or Path
+
+    Returns
+    -------
+    list of Path
+        ``pf.png``, ``px.png``, ``pw.png``, ``psi.png``, ``pst.png``,
+        ``cf.png``, ``convergence.png``, ``ptheta.png`` in ``outdir``.
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for name, fn in _SOLUTION_FIGURES:
+        p = outdir / name
+        fn(ds, p)
+        paths.append(p)
+    return paths
+
+
+# ----------------------------------------------------------------------------
+# comparison of several solutions
+# ----------------------------------------------------------------------------
+
+_OVERLAY_STYLES = ("-", "--", ":", "-.")
+
+
+def _styles(labels: Iterable[str]) -> dict[str, tuple[str, str]]:
+    return {lab: (_OVERLAY_STYLES[i % len(_OVERLAY_STYLES)], f"C{i % 10}") for i, lab in enumerate(labels)}
+
+
+def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike) -> list[Path]:
+    """Same-axes comparison of several solutions (Fig. compare and its relatives).
+
+    Writes ``overlay_pf.png`` (P_f linear with a log-log inset below f = 1),
+    ``overlay_px.png`` (P_x semilog), ``overlay_pw.png`` (P_w semilog, one
+    panel per rotation of the first solution) and ``overlay_pst.png`` (the t
+    marginal of P_st, semilog, and the s marginal, linear).  A solution that
+    lacks a variable is left out of that figure.
+
+    Parameters
+    ----------
+    datasets : mapping of str to xarray.Dataset
+        Legend label -> solution, e.g. ``{"full": ds1, "msa-1": ds2}``.
+    outdir : str or Path
+        Created if needed.
+
+    Returns
+    -------
+    list of Path
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    sty = _styles(datasets)
+    paths: list[Path] = []
+
+    # P_f, linear with log-log inset
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
+    fmax, low = 0.0, []
+    for lab, ds in datasets.items():
+        xy = _xy(ds, "P_f")
+        if xy is None:
+            continue
+        f, P = xy
+        ls, col = sty[lab]
+        ax.plot(f, P, ls, color=col, lw=1.3, label=lab)
+        sel = (f > 0) & (f < 1)
+        ins.loglog(f[sel], _positive(P[sel]), ls, color=col, lw=1)
+        low.append(_positive(P[sel]))
+        fmax = max(fmax, float(f.max()))
+    if fmax > 0:
+        ax.set_xlim(0, fmax)
+        ax.set_ylim(bottom=0)
+        _log_ylim(ins, *low, pad=1.5)
+        ax.legend(fontsize=8, loc="lower left", frameon=False)
+    ins.set_xlabel("$f$", fontsize=7, labelpad=1)
+    ins.tick_params(labelsize=7)
+    ax.set_xlabel(r"$f = F/\langle F\rangle$")
+    ax.set_ylabel(r"$P_f(f)$")
+    ax.set_title("Contact force magnitude: comparison", fontsize=9)
+    paths.append(outdir / "overlay_pf.png")
+    _finish(fig, paths[-1])
+
+    # P_x, semilog
+    fig = _new_figure()
+    ax = fig.add_subplot()
+    ys, xmax = [], 0.0
+    for lab, ds in datasets.items():
+        xy = _xy(ds, "P_fx")
+        if xy is None:
+            continue
+        fx, P = xy
+        ls, col = sty[lab]
+        ax.semilogy(fx, _positive(P), ls, color=col, lw=1.3, label=lab)
+        ys.append(_positive(P))
+        xmax = max(xmax, float(fx.max()))
+    if ys:
+        _log_ylim(ax, *ys)
+        ax.set_xlim(0, xmax)
+        ax.legend(fontsize=8, loc="upper right", frameon=False)
+    ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
+    ax.set_ylabel(r"$P_x(f_x)$")
+    ax.set_title("Cartesian force component: comparison", fontsize=9)
+    paths.append(outdir / "overlay_px.png")
+    _finish(fig, paths[-1])
+
+    # P_w, one panel per rotation
+    rows = {lab: _pw_rows(ds) for lab, ds in datasets.items()}
+    ref = next((r for r in rows.values() if r), [])
+    rotations = [phi for phi, _, _ in ref] or [0.0]
+    fig = _new_figure((4.0 * len(rotations), 4.0))
+    axes = fig.subplots(1, len(rotations), squeeze=False)[0]
+    for ax, phi in zip(axes, rotations):
+        ys = []
+        for lab, rr in rows.items():
+            match = [(w, P) for p, w, P in rr if math.isclose(p, phi, abs_tol=1e-6)]
+            if not match:
+                continue
+            w, P = match[0]
+            ls, col = sty[lab]
+            ax.semilogy(w, _positive(P), ls, color=col, lw=1.3, label=lab)
+            ys.append(_positive(P))
+        if ys:
+            _log_ylim(ax, *ys)
+            ax.set_xlim(left=0)
+            ax.legend(fontsize=8, loc="lower left", frameon=False)
+        else:
+            _missing(ax, "P_w")
+        ax.set_xlabel(r"$w/\langle w\rangle$")
+        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9)
+    axes[0].set_ylabel(r"$P_w(w)$")
+    paths.append(outdir / "overlay_pw.png")
+    _finish(fig, paths[-1])
+
+    # P_st marginals
+    fig = _new_figure((10.0, 4.0))
+    ax_t, ax_s = fig.subplots(1, 2)
+    yts = []
+    for lab, ds in datasets.items():
+        arr = _pst_arrays(ds)
+        if arr is None:
+            continue
+        s, t, P = arr
+        Ps, Pt = _pst_marginals(s, t, P)
+        ls, col = sty[lab]
+        ax_t.semilogy(t, _positive(Pt), ls, color=col, lw=1.3, label=lab)
+        ax_s.plot(s, Ps, ls, color=col, lw=1.3, label=lab)
+        yts.append(_positive(Pt))
+    if yts:
+        _log_ylim(ax_t, *yts)
+        ax_s.set_xlim(-1, 1)
+        ax_s.set_ylim(bottom=0)
+        for a in (ax_t, ax_s):
+            a.legend(fontsize=8, frameon=False)
+    ax_t.set_xlabel(r"$t/\langle t\rangle$")
+    ax_t.set_ylabel(r"$\int P_{st}\,ds$")
+    ax_s.set_xlabel("$s$")
+    ax_s.set_ylabel(r"$\int P_{st}\,dt$")
+    ax_t.set_title("(a) t marginal", fontsize=9)
+    ax_s.set_title("(b) s marginal", fontsize=9)
+    paths.append(outdir / "overlay_pst.png")
+    _finish(fig, paths[-1])
+    return paths

@@ -1,0 +1,218 @@
+"""Tests of edwards_full.plots on a synthetic solution Dataset built from the paper's analytic laws.
+
+Checks that every figure function returns a Figure, writes a non-trivial PNG
+(> 5 kB), survives missing / NaN fits and missing optional variables, and that
+the overlay of two solutions writes its four files.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import xarray as xr
+from matplotlib.figure import Figure
+
+from edwards_full import observables as ob
+from edwards_full import plots
+
+PAPER_CHICAGO = (3.28, 0.85, 1.56, 1.56)
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+MIN_BYTES = 5_000
+
+FIT_NAMES = [
+    "fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d",
+    "fit_chicago_a_err", "fit_chicago_b_err", "fit_chicago_c_err", "fit_chicago_d_err",
+    "fit_tail_decay", "fit_powerlaw_alpha", "fit_bessel_a1", "fit_bessel_a2", "fit_bessel_beta",
+    "fit_pw_alpha", "fit_pw_beta", "fit_pw_A", "fit_pst_A", "fit_pst_p", "fit_pst_q", "fit_pst_c",
+    "fit_psi_c",
+]
+
+SINGLE = [plots.plot_pf, plots.plot_px, plots.plot_pw, plots.plot_psi, plots.plot_pst,
+          plots.plot_cf, plots.plot_convergence, plots.plot_ptheta]
+
+
+def _centres(lo: float, hi: float, n: int) -> np.ndarray:
+    dx = (hi - lo) / n
+    return lo + (np.arange(n) + 0.5) * dx
+
+
+def synthetic_solution(method: str = "full", seed: int = 1, noise: float = 0.03) -> xr.Dataset:
+    """A solution Dataset with every DATASET.md / plots name, from analytic laws plus mild noise."""
+    rng = np.random.default_rng(seed)
+    bump = lambda y: y * (1.0 + noise * rng.standard_normal(y.shape))  # noqa: E731
+
+    f = _centres(0.0, 6.0, 120)
+    a, b, c, d = PAPER_CHICAGO
+    P_f = bump(ob.chicago_law(f, a, b, c, d))
+    P_f /= P_f.sum() * (f[1] - f[0])
+
+    fx = _centres(0.0, 6.0, 120)
+    P_fx = bump(ob.bessel_x_law(fx, -2.0, 11.0, 0.5 * np.pi))
+
+    rotation = np.array([0.0, np.pi / 6, np.pi / 4])
+    w = _centres(0.0, 4.0, 80)
+    gamma4 = ob.pw_law(w, 4.0 ** 4 / math.gamma(4), 3.0, 4.0)           # alpha 3, beta 4, mean 1
+    expo = np.exp(-w)                                                    # finite at w = 0
+    P_w = np.stack([bump((1 - m) * gamma4 + m * expo) for m in (0.0, 0.1, 0.2)])
+
+    s = np.linspace(-1.0, 1.0, 101)
+    psi = np.exp(-7.9 * s * s) * (1.0 + 0.02 * rng.standard_normal(s.size))
+    psi_density = psi / (psi.sum() * (s[1] - s[0]))
+
+    s_st = _centres(-1.0, 1.0, 40)
+    t = _centres(0.0, 5.0, 50)
+    P_st = ob.pst_law(s_st[:, None], t[None, :], 1.0, 4.0, 5.0, 7.9)
+    P_st = bump(P_st / (P_st.sum() * (s_st[1] - s_st[0]) * (t[1] - t[0])))
+
+    s_c = _centres(-1.0, 1.0, 30)
+    F1 = _centres(0.0, 3.0, 40)
+    mean_F1 = 0.5 + 0.3 * s_c[:, None]
+    C_F = F1[None, :] / mean_F1 ** 2 * np.exp(-F1[None, :] / mean_F1)
+
+    theta_red = _centres(0.0, 0.5 * np.pi, 36)
+    P_theta = 1.0 + 0.01 * np.cos(4 * theta_red) + 0.003 * rng.standard_normal(theta_red.size)
+    P_theta /= P_theta.mean()
+
+    it = np.arange(1, 31)
+    residual = 0.5 * 0.7 ** it + 1e-3 * rng.random(it.size)
+    ds = xr.Dataset(
+        {
+            "P_f": ("f", P_f), "P_fx": ("fx", P_fx), "P_w": (("rotation", "w"), P_w),
+            "Psi_bar": ("s", 0.6 * psi), "Psi_bar_density": ("s", psi_density),
+            "P_st": (("s_st", "t"), P_st), "C_F": (("s_c", "F1"), C_F),
+            "P_theta": ("theta_red", P_theta),
+            "residual": ("iteration", residual),
+            "residual_lag": ("iteration", 1.5 * residual),
+            "noise_floor": ("iteration", np.full(it.size, 2e-3)),
+            "ess": ("iteration", np.clip(0.9 - 0.01 * it, 0, 1)),
+            "wall_time": ("iteration", np.cumsum(np.full(it.size, 0.8))),
+        },
+        coords={"f": f, "fx": fx, "rotation": rotation, "w": w, "s": s, "s_st": s_st, "t": t,
+                "s_c": s_c, "F1": F1, "theta_red": theta_red, "iteration": it},
+        attrs={"method": method, "fabric_protocol": "exact", "n_grains": 5500, "seed": seed,
+               "converged": 1},
+    )
+    fits = {
+        "fit_chicago_a": a, "fit_chicago_b": b, "fit_chicago_c": c, "fit_chicago_d": d,
+        "fit_tail_decay": 1.56, "fit_powerlaw_alpha": 0.6,
+        "fit_bessel_a1": -2.0, "fit_bessel_a2": 11.0, "fit_bessel_beta": 0.5 * np.pi,
+        "fit_pw_alpha": 3.0, "fit_pw_beta": 4.0, "fit_pw_A": 4.0 ** 4 / math.gamma(4),
+        "fit_pst_A": float(P_st.max() / ob.pst_law(0.0, 0.8, 1.0, 4.0, 5.0, 7.9)),
+        "fit_pst_p": 4.0, "fit_pst_q": 5.0, "fit_pst_c": 7.9, "fit_psi_c": 7.9,
+    }
+    for k, v in fits.items():
+        ds[k] = float(v)
+        if k.startswith("fit_chicago_"):
+            ds[k + "_err"] = 0.01
+    return ds
+
+
+@pytest.fixture(scope="module")
+def solution() -> xr.Dataset:
+    return synthetic_solution()
+
+
+def _assert_png(path) -> None:
+    assert path.exists(), path
+    assert path.stat().st_size > MIN_BYTES, (path, path.stat().st_size)
+    assert path.read_bytes()[:8] == PNG_MAGIC
+
+
+def test_synthetic_has_all_names(solution):
+    for name in ["P_f", "P_fx", "P_w", "Psi_bar", "Psi_bar_density", "P_st", "C_F", "P_theta",
+                 "residual", "residual_lag", "noise_floor", "ess", "wall_time", *FIT_NAMES]:
+        assert name in solution.variables, name
+    assert solution.sizes["s"] == 101 and solution.sizes["s_st"] == 40
+    np.testing.assert_allclose(solution["rotation"].values, [0, np.pi / 6, np.pi / 4])
+
+
+@pytest.mark.parametrize("fn", SINGLE, ids=lambda fn: fn.__name__)
+def test_single_figure_writes_png(solution, tmp_path, fn):
+    out = tmp_path / f"{fn.__name__}.png"
+    fig = fn(solution, out)
+    assert isinstance(fig, Figure)
+    _assert_png(out)
+
+
+def test_no_path_returns_figure_without_writing(solution, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fig = plots.plot_pf(solution)
+    assert isinstance(fig, Figure)
+    assert len(fig.axes) >= 2                       # main axes and the log-log inset
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_pf_curves_and_log_inset(solution):
+    fig = plots.plot_pf(solution)
+    main = fig.axes[0]
+    inset = main.child_axes[0]
+    assert inset.get_xscale() == "log" and inset.get_yscale() == "log"
+    assert len(main.lines) >= 2                     # data and Chicago fit
+    assert len(inset.lines) >= 3                    # data, Chicago fit, dashed power law
+    assert any(ln.get_linestyle() == "--" for ln in inset.lines)
+
+
+def test_px_and_pw_are_semilog(solution):
+    ax = plots.plot_px(solution).axes[0]
+    assert ax.get_yscale() == "log"
+    assert len(ax.lines) >= 4                       # data, Bessel, transform of P_f, of the fit
+    ax = plots.plot_pw(solution).axes[0]
+    assert ax.get_yscale() == "log"
+    assert [ln.get_linestyle() for ln in ax.lines[:3]] == ["-", ":", "--"]
+    assert len(ax.lines) == 4                       # three rotations and the fit
+
+
+def test_plot_solution_writes_all(solution, tmp_path):
+    out = tmp_path / "figs" / "sub"
+    paths = plots.plot_solution(solution, out)
+    names = ["pf.png", "px.png", "pw.png", "psi.png", "pst.png", "cf.png", "convergence.png",
+             "ptheta.png"]
+    assert [p.name for p in paths] == names
+    for p in paths:
+        assert p.parent == out
+        _assert_png(p)
+
+
+@pytest.mark.parametrize("mode", ["missing", "nan"])
+def test_fits_missing_or_nan(solution, tmp_path, mode):
+    if mode == "missing":
+        ds = solution.drop_vars([n for n in FIT_NAMES if n in solution.variables])
+    else:
+        ds = solution.copy()
+        for n in FIT_NAMES:
+            ds[n] = np.nan
+    paths = plots.plot_solution(ds, tmp_path / mode)
+    for p in paths:
+        _assert_png(p)
+    assert len(plots.plot_pw(ds).axes[0].lines) == 3  # the fit curve is skipped
+
+
+def test_missing_optional_variables(solution, tmp_path):
+    ds = solution.drop_vars(["Psi_bar_density", "residual_lag", "noise_floor", "ess", "C_F",
+                             "P_theta", "P_f"])
+    ds.attrs = {}
+    paths = plots.plot_solution(ds, tmp_path)
+    assert len(paths) == 8
+    for p in paths:
+        assert p.exists() and p.stat().st_size > 1_000
+    # Psi falls back to Psi_bar, normalised to unit integral
+    line = plots.plot_psi(ds).axes[0].lines[0]
+    y = line.get_ydata()
+    assert abs(np.sum(y) * (ds["s"].values[1] - ds["s"].values[0]) - 1.0) < 1e-9
+
+
+def test_overlay_two_solutions(solution, tmp_path):
+    other = synthetic_solution("msa-1", seed=2)
+    paths = plots.plot_overlay({"full": solution, "msa-1": other}, tmp_path / "ov")
+    assert [p.name for p in paths] == ["overlay_pf.png", "overlay_px.png", "overlay_pw.png",
+                                       "overlay_pst.png"]
+    for p in paths:
+        _assert_png(p)
+
+
+def test_overlay_tolerates_a_partial_solution(solution, tmp_path):
+    partial = solution.drop_vars(["P_st", "P_w"])
+    paths = plots.plot_overlay({"full": solution, "partial": partial}, tmp_path)
+    for p in paths:
+        _assert_png(p)
