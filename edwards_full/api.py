@@ -161,7 +161,11 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
             _write_checkpoint(checkpoint, solver, scene, config, seed, st, hist, rng)
 
     driver = FixedPointDriver(solver, config, progress=progress, checkpoint=ckpt, checkpoint_every=checkpoint_every)
-    result = driver.run(start_law, rng, state=state, history=history)
+    try:
+        result = driver.run(start_law, rng, state=state, history=history)
+    except SolverFailure as err:  # keep what was computed: the caller may still write it
+        err.solution = Solution(scene, config, int(seed), solver, err.partial) if err.partial else None
+        raise
     return Solution(scene, config, int(seed), solver, result)
 
 

@@ -12,7 +12,7 @@ __all__ = ["SolverConfig", "ConfigError", "METHODS", "START_LAWS", "PROPOSALS"]
 
 METHODS = ("full", "msa-1", "msa-2")
 START_LAWS = ("exponential", "uniform", "half-normal")
-PROPOSALS = ("ray-gamma", "gamma", "light-tail", "quadrature")
+PROPOSALS = ("ray-gamma", "gamma", "light-tail")
 
 
 class ConfigError(ValueError):
@@ -39,14 +39,9 @@ class SolverConfig:
         a heavier tail than the target); ``gamma``: one Gamma law in t fitted
         to the last iteration's loads, widened by ``tail_safety``;
         ``light-tail``: a deliberately too-light tail (for the diagnostics).
-        ``quadrature``: no proposal: every grain's load integral by a
-        deterministic tensor rule, Gauss-Legendre in s on the stable interval
-        (``quad_s`` nodes) times generalised Gauss-Laguerre in t along each
-        ray (``quad_t`` nodes); free of the 1/k bias of self-normalised weights.
     tail_safety : float
         In (0, 1]: how much heavier than the target's the proposal tail is.
-    quad_s, quad_t : int
-        Nodes of the ``quadrature`` rule in s and t.
+
     pool_factor : int
         Attempted loads in the MSA pool per grain.
     bank_factor : int
@@ -82,8 +77,6 @@ class SolverConfig:
     k: int = 8
     proposal: str = "ray-gamma"
     tail_safety: float = 0.6
-    quad_s: int = 4
-    quad_t: int = 8
     pool_factor: int = 4
     bank_factor: int = 4
     stress_control: str = "auto"
@@ -106,14 +99,13 @@ class SolverConfig:
                 raise ConfigError(msg)
 
         need(self.method in METHODS, f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
-        for name in ("n_grains", "k", "quad_s", "quad_t", "pool_factor", "bank_factor", "max_iter", "min_iter", "lag",
+        for name in ("n_grains", "k", "pool_factor", "bank_factor", "max_iter", "min_iter", "lag",
                      "n_stable", "n_avg"):
             v = getattr(self, name)
             need(isinstance(v, int) and not isinstance(v, bool), f"{name} must be an integer, got {v!r}")
         need(self.n_grains >= 1, f"number of grains must be >= 1, got {self.n_grains}")
         need(self.k >= 1, f"candidates per grain k must be >= 1, got {self.k}")
         need(self.proposal in PROPOSALS, f"unknown proposal {self.proposal!r}; choose one of {', '.join(PROPOSALS)}")
-        need(self.quad_s >= 1 and self.quad_t >= 1, "quadrature nodes quad_s, quad_t must be >= 1")
         need(0 < self.tail_safety <= 1.5, f"tail_safety must lie in (0, 1.5], got {self.tail_safety}")
         need(self.pool_factor >= 1 and self.bank_factor >= 1, "pool_factor and bank_factor must be >= 1")
         need(self.stress_control in ("auto", "rescale", "tilt"),

@@ -39,11 +39,15 @@ from .start import draw_start_forces
 from .statics import GrainStatics
 from .stress import solve_tilt
 
-__all__ = ["FullSolver", "FullState", "ProposalTailWarning"]
+__all__ = ["FullSolver", "FullState", "ProposalTailWarning", "WeightDegeneracyWarning"]
 
 
 class ProposalTailWarning(RuntimeWarning):
     """The proposal's tail in t is lighter than the target's: weights of unbounded variance."""
+
+
+class WeightDegeneracyWarning(RuntimeWarning):
+    """The importance weights collapsed onto few candidates (mean per-grain ESS below 10 %)."""
 
 
 @dataclass
@@ -78,8 +82,15 @@ class FullSolver:
         The ``n_grains`` grains; each keeps its angles throughout.
     """
 
+    #: exponent of P in the structure factor: the square root of Eq. (transport)
+    upsilon_power = 0.5
+
     def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
                  rng: np.random.Generator | None = None) -> None:
+        if config.k < 2:
+            raise SceneError(f"k = {config.k}: with one candidate per grain the self-normalised weight is "
+                             "identically 1, so the structure factor drops out and the result is the "
+                             "proposal itself; use k >= 2 (default 8)")
         if scene.protocol != "exact":
             raise SceneError("the full solver keeps every grain's angles from the scene's fabric: "
                              "use the exact protocol (the paper protocol applies to the MSTE)")
@@ -103,8 +114,6 @@ class FullSolver:
             raise SceneError(f"{(~ok).sum()} grains have no stable interval; the full solver needs every grain stable")
         self._theta_red = sym.reduce(statics.theta)  # (n, 4)
         self._rows = None
-        if config.proposal == "quadrature":
-            self._setup_quadrature()
 
     # -- state -------------------------------------------------------------------
     def _estimate(self, F, theta_red, w, previous: DensityEstimate | None = None, rows=None) -> DensityEstimate:
@@ -137,29 +146,6 @@ class FullSolver:
         tv = float(np.average((t - tm) ** 2, weights=wt)) or tm * tm / 4
         return FullState(dens, np.zeros(2), tm, tv)
 
-    # -- deterministic rule ---------------------------------------------------------
-    def _setup_quadrature(self) -> None:
-        cfg = self.config
-        xs, ws = np.polynomial.legendre.leggauss(cfg.quad_s)
-        taus, wt = special.roots_genlaguerre(cfg.quad_t, 1.0)  # weight tau e^-tau
-        # candidate index = i_s * quad_t + i_t
-        self._quad_u = np.repeat(0.5 * (xs + 1.0), cfg.quad_t)[None, :]
-        self._quad_tau = np.tile(taus, cfg.quad_s)[None, :]
-        self._quad_logw = (np.repeat(np.log(ws), cfg.quad_t) + np.tile(np.log(wt) + taus, cfg.quad_s))[None, :]
-
-    def _quadrature_t(self, state: FullState, G: np.ndarray):
-        """Nodes t = tau / r along every ray, r matched to the current force tail.
-
-        Returns t and "log q" such that log w = 0.5 sum log P + log(t/2) - log q is
-        the log of the node's share of the grain's load integral.
-        """
-        kappa = state.density.tail_slope / state.density.scale
-        r = 0.8 * 0.5 * kappa * G  # a little slower than the tail: e^tau P^(1/2)... stays bounded
-        t = self._quad_tau / r
-        # int dt (t/2) f(t) = 1/(2 r^2) int dtau tau e^-tau [e^tau f(tau/r)]; log(t/2) is added by the caller
-        logq = -(self._quad_logw - 2.0 * np.log(r) - np.log(2.0)) + np.log(0.5 * t)
-        return t, logq
-
     # -- proposal -----------------------------------------------------------------
     def _propose_t(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
         """Draw t per candidate; returns t and log q(t | s), shapes like G."""
@@ -182,8 +168,7 @@ class FullSolver:
     def step(self, state: FullState, rng: np.random.Generator) -> tuple[FullState, GrainSample, dict]:
         cfg, st = self.config, self.statics
         n = st.n
-        quad = cfg.proposal == "quadrature"
-        k = cfg.quad_s * cfg.quad_t if quad else cfg.k
+        k = cfg.k
         dens = state.density
         if self._rows is None:  # the grid is fixed by config and symmetry; angles never change
             self._rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
@@ -195,19 +180,14 @@ class FullSolver:
         for c in range(0, n, self.chunk):
             sl = slice(c, min(c + self.chunk, n))
             m = sl.stop - sl.start
-            if quad:
-                u = np.broadcast_to(self._quad_u, (m, k))
-            else:  # stratified s: each candidate is marginally uniform on the stable interval
-                u = (np.arange(k)[None, :] + rng.random((m, k))) / k
+            # stratified s: each candidate is marginally uniform on the stable interval
+            u = (np.arange(k)[None, :] + rng.random((m, k))) / k
             s_c = st.s_lo[sl, None] + u * st.width[sl, None]
             g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])  # forces per unit t
             G_c = g.sum(axis=-1)
-            if quad:
-                t_c, logq = self._quadrature_t(state, G_c)
-            else:
-                t_c, logq = self._propose_t(state, G_c, rng)
+            t_c, logq = self._propose_t(state, G_c, rng)
             logp = dens.log_pdf_rows(t_c[..., None] * g, self._rows[sl])
-            logw[sl] = 0.5 * logp.sum(axis=-1) + np.log(0.5 * t_c) - logq
+            logw[sl] = self.upsilon_power * logp.sum(axis=-1) + np.log(0.5 * t_c) - logq
             s[sl], t[sl], G[sl] = s_c, t_c, G_c
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
@@ -216,11 +196,12 @@ class FullSolver:
         if self.control == "tilt":
             lam = self._solve_lambda(lam, logw, w_x, w_y)
             logw -= lam[0] * w_x + lam[1] * w_y
-        W, ess = normalise_log_weights(logw)
+        W, ess = self.normalise(logw)
         diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()),
                     ess_global=float(kish_ess(W) / (n * k)),
                     tail_log_weight_slope=_tail_slope(logw, t * G * (0.5 * dens.tail_slope / dens.scale)),
                     tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]))
+        self._check_weights(diag)
         if self.control == "rescale":
             growth = float(np.sum(W * t) / n / self.target.sum())
             t /= growth
@@ -250,6 +231,27 @@ class FullSolver:
         tv = float(np.sum(W * (t - tm) ** 2) / n)
         sample = GrainSample(st, s, t, W)
         return FullState(new_dens, lam, tm, tv), sample, diag
+
+    @staticmethod
+    def normalise(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Weights normalised within each grain (rows), and the per-grain ESS fraction."""
+        return normalise_log_weights(logw)
+
+    def _check_weights(self, diag: dict) -> None:
+        import warnings
+
+        if diag["tail_log_weight_slope"] > 0 and not getattr(self, "_warned_tail", False):
+            self._warned_tail = True
+            warnings.warn(ProposalTailWarning(
+                f"proposal tail in t is lighter than the target's: the log weight grows along the largest "
+                f"loads (slope {diag['tail_log_weight_slope']:.3f} > 0); the weights have unbounded variance "
+                f"and the tail of P_f would come out too steep (proposal {self.config.proposal!r}, "
+                f"tail_safety {self.config.tail_safety}); use a heavier proposal"), stacklevel=3)
+        if diag["ess"] < 0.1 and not getattr(self, "_warned_ess", False):
+            self._warned_ess = True
+            warnings.warn(WeightDegeneracyWarning(
+                f"importance weights degenerate: mean per-grain ESS {diag['ess']:.3f}, min "
+                f"{diag['ess_min']:.3g}, global {diag['ess_global']:.3g} (k = {self.config.k})"), stacklevel=3)
 
     def _solve_lambda(self, lam0, logw, w_x, w_y):
         def moments(lam):

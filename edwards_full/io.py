@@ -212,7 +212,7 @@ def build_dataset(sol: "Solution") -> xr.Dataset:
         "residual_norm": "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)",
     }
     if cfg.method == "full":
-        attrs["k"] = int(cfg.quad_s * cfg.quad_t if cfg.proposal == "quadrature" else cfg.k)
+        attrs["k"] = int(cfg.k)
         attrs["proposal"] = cfg.proposal
     return xr.Dataset(data_vars=data, coords=coords, attrs=attrs)
 

@@ -28,6 +28,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 import xarray as xr
+from matplotlib import ticker
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -127,6 +128,15 @@ def _log_ylim(ax: Axes, *ys: np.ndarray, pad: float = 3.0) -> None:
         ax.set_ylim(vals.min() / pad, vals.max() * pad)
 
 
+def _tidy_log(ax: Axes, axes: str = "y") -> None:
+    """Plain 1-2-5 tick labels on a narrow log axis (no cluttered minor labels)."""
+    for name in axes:
+        axis = ax.xaxis if name == "x" else ax.yaxis
+        axis.set_major_locator(ticker.LogLocator(base=10.0, subs=(1.0, 2.0, 5.0)))
+        axis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
+        axis.set_minor_formatter(ticker.NullFormatter())
+
+
 def _label(ds: xr.Dataset) -> str:
     """Short description of a solution from its attrs (method, protocol, grains)."""
     parts = []
@@ -214,6 +224,55 @@ def _pst_arrays(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray] | N
             np.asarray(da.values, float))
 
 
+
+def _px_from_pf_grid(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray, n_u: int = 1501) -> np.ndarray:
+    """Eq. integral on a fixed quadrature: P_x(f_x) from a gridded P_f, isotropic angles.
+
+    The same map as :func:`observables.px_from_pf_normalised` (P_f linearly
+    interpolated and renormalised, zero beyond the last bin edge,
+    <F_x>/<F> = 2/pi), evaluated as
+
+        P_x(f_x) = m_x (2/pi) int_0^{u_max} P_f(m_x f_x cosh u) du,   m_x = (2/pi) <f>,
+
+    with a trapezoid rule of ``n_u`` nodes on [0, u_max], u_max =
+    arccosh(f_top / (m_x f_x)) (the integrand vanishes beyond).  Adaptive
+    quadrature of the kinked interpolant costs seconds per figure; this costs
+    milliseconds and agrees to ~1e-4 relative, ample for a plot.
+
+    Parameters
+    ----------
+    f : ndarray, shape (b,)
+        Uniform bin centres.
+    P_f : ndarray, shape (b,)
+    fx : ndarray, shape (m,)
+        Output points, > 0 (NaN returned elsewhere).
+    n_u : int
+
+    Returns
+    -------
+    ndarray, shape (m,)
+    """
+    f, P = np.asarray(f, float), np.asarray(P_f, float)
+    x = np.asarray(fx, float)
+    dx = float(f[1] - f[0])
+    Z = float(P.sum() * dx)
+    mean = float((f * P).sum() * dx / Z)
+    top = float(f[-1] + 0.5 * dx)
+    mx = 2.0 / np.pi * mean
+    out = np.full(x.shape, np.nan)
+    pos = (x > 0) & np.isfinite(x)
+    X = x[pos] * mx
+    inside = X < top
+    vals = np.zeros(X.shape)
+    if inside.any():
+        umax = np.arccosh(top / X[inside])
+        g = np.linspace(0.0, 1.0, n_u)
+        U = umax[:, None] * g[None, :]
+        integrand = np.interp(X[inside, None] * np.cosh(U), f, P / Z, right=0.0)
+        vals[inside] = np.trapezoid(integrand, dx=1.0, axis=1) * (umax / (n_u - 1))
+    out[pos] = mx * (2.0 / np.pi) * vals
+    return out
+
 def _pf_inset(ax: Axes, f: np.ndarray, P: np.ndarray, ds: xr.Dataset | None = None,
               fit: tuple[float, ...] | None = None) -> Axes:
     """Log-log inset of P_f below f = 1 (with the f^alpha power law when fitted)."""
@@ -231,7 +290,8 @@ def _pf_inset(ax: Axes, f: np.ndarray, P: np.ndarray, ds: xr.Dataset | None = No
             ff = np.geomspace(max(f[sel].min(), 1e-3), 1.0, 50)
             ins.loglog(ff, A * ff ** alpha, "--", color="C3", lw=1, label=rf"$f^{{{alpha:.2f}}}$")
             ins.legend(fontsize=7, loc="lower right", frameon=False)
-    _log_ylim(ins, Pm[sel])
+    _log_ylim(ins, Pm[sel], pad=1.5)
+    _tidy_log(ins, "xy")
     ins.set_xlabel("$f$", fontsize=7, labelpad=1)
     ins.tick_params(labelsize=7)
     return ins
@@ -279,7 +339,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_ylabel(r"$P_f(f)$")
     ax.set_xlim(0, f.max())
     ax.set_ylim(bottom=0)
-    ax.legend(fontsize=7, loc="lower left", frameon=False)
+    ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 0.1), frameon=False)
     _pf_inset(ax, f, P, ds, fit)
     _title(ax, ds, "Contact force magnitude")
     return _finish(fig, path)
@@ -324,33 +384,36 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         f, Pf = pf
         try:
             good = np.isfinite(Pf)
-            Px, _ = ob.px_from_pf_normalised(f, np.where(good, Pf, 0.0), xx)
+            Px = _px_from_pf_grid(f, np.where(good, Pf, 0.0), xx)
             curves.append((xx, Px, "--", "C2", r"Eq. integral of $P_f$ (solution)"))
         except Exception:  # noqa: BLE001 - a failed transform only drops its curve
             pass
         chi = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
         if chi is not None:
             try:
-                top = max(4.0 * float(f.max()), 20.0)
-                fg = (np.arange(4000) + 0.5) * (top / 4000)  # uniform centres, tail kept
-                Px, _ = ob.px_from_pf_normalised(fg, ob.chicago_law(fg, *chi), xx)
+                top = max(8.0 * float(f.max()), 40.0)
+                fg = (np.arange(8000) + 0.5) * (top / 8000)  # uniform centres, tail kept
+                Px = _px_from_pf_grid(fg, np.clip(ob.chicago_law(fg, *chi), 0.0, None), xx)
                 curves.append((xx, Px, ":", "C1", r"Eq. integral of the Chicago fit"))
             except Exception:  # noqa: BLE001
                 pass
-    for target, inset in ((ax, False), (ax.inset_axes([0.5, 0.5, 0.46, 0.45]), True)):
+    for target, inset in ((ax, False), (ax.inset_axes([0.44, 0.56, 0.53, 0.41]), True)):
         sel = fx < 1.0 if inset else np.ones_like(fx, bool)
         target.semilogy(fx[sel], _positive(P[sel]), "o", ms=2.5, color="k", mfc="none",
                         label="transport solution")
         for x, y, ls, col, lab in curves:
             m = x < 1.0 if inset else np.ones_like(x, bool)
             target.semilogy(x[m], _positive(y[m]), ls, color=col, lw=1.2, label=lab)
-        _log_ylim(target, _positive(P[sel]), pad=2.0 if inset else 3.0)
+        _log_ylim(target, _positive(P[sel]), pad=1.5 if inset else 3.0)
         if inset:
+            _tidy_log(target, "y")
             target.set_xlim(0, 1)
             target.set_xlabel("$f_x$", fontsize=7, labelpad=1)
             target.tick_params(labelsize=7)
     ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
     ax.set_ylabel(r"$P_x(f_x)$")
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, hi * (hi / lo) ** 0.35)  # head-room: the inset sits above the curve
     ax.set_xlim(0, fx.max())
     ax.legend(fontsize=7, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian force component")
@@ -400,7 +463,8 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     if fit is not None:
         A, alpha, beta = fit
         ww = np.linspace(0.0, rows[0][1].max(), 400)[1:]
-        ax.semilogy(ww, _positive(ob.pw_law(ww, A, alpha, beta)), "-", color="C3", lw=1,
+        ax.semilogy(ww, _positive(ob.pw_law(ww, A, alpha, beta)), "-", color="C3", lw=3, alpha=0.5,
+                    zorder=1,
                     label=rf"$A w^\alpha e^{{-\beta w}}$: $\alpha$={_fmt(alpha)}, $\beta$={_fmt(beta)}")
     _log_ylim(ax, *[_positive(P) for _, _, P in rows])
     ax.set_xlim(0, max(w.max() for _, w, _ in rows))
@@ -722,6 +786,7 @@ def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike) -> list[P
         ax.plot(f, P, ls, color=col, lw=1.3, label=lab)
         sel = (f > 0) & (f < 1)
         ins.loglog(f[sel], _positive(P[sel]), ls, color=col, lw=1)
+        _tidy_log(ins, "xy")
         low.append(_positive(P[sel]))
         fmax = max(fmax, float(f.max()))
     if fmax > 0:

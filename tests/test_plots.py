@@ -139,7 +139,7 @@ def test_no_path_returns_figure_without_writing(solution, tmp_path, monkeypatch)
     monkeypatch.chdir(tmp_path)
     fig = plots.plot_pf(solution)
     assert isinstance(fig, Figure)
-    assert len(fig.axes) >= 2                       # main axes and the log-log inset
+    assert len(fig.axes[0].child_axes) == 1         # the log-log inset
     assert list(tmp_path.iterdir()) == []
 
 
@@ -182,9 +182,10 @@ def test_fits_missing_or_nan(solution, tmp_path, mode):
         ds = solution.copy()
         for n in FIT_NAMES:
             ds[n] = np.nan
-    paths = plots.plot_solution(ds, tmp_path / mode)
-    for p in paths:
-        _assert_png(p)
+    for fn in (plots.plot_pf, plots.plot_px, plots.plot_pw, plots.plot_psi, plots.plot_pst):
+        out = tmp_path / f"{mode}_{fn.__name__}.png"
+        fn(ds, out)
+        _assert_png(out)
     assert len(plots.plot_pw(ds).axes[0].lines) == 3  # the fit curve is skipped
 
 
@@ -216,3 +217,13 @@ def test_overlay_tolerates_a_partial_solution(solution, tmp_path):
     paths = plots.plot_overlay({"full": solution, "partial": partial}, tmp_path)
     for p in paths:
         _assert_png(p)
+
+
+def test_fast_transform_matches_observables():
+    """The plot's fixed-quadrature Eq. integral agrees with observables.px_from_pf_normalised."""
+    f = _centres(0.0, 6.0, 120)
+    P = ob.chicago_law(f, *PAPER_CHICAGO)
+    x = np.linspace(0.05, 4.0, 6)
+    ref, _ = ob.px_from_pf_normalised(f, P, x)
+    got = plots._px_from_pf_grid(f, P, x)
+    np.testing.assert_allclose(got, ref, rtol=1e-3)
