@@ -42,6 +42,10 @@ class SolverConfig:
     tail_safety : float
         In (0, 1]: how much heavier than the target's the proposal tail is.
 
+    weights : {"jackknife", "plain"}
+        Full solver: ``plain`` self-normalised weights within each grain
+        (biased at order 1/k), or their ``jackknife`` correction (bias order
+        1/k^2; the weights still sum to 1 per grain).
     pool_factor : int
         Attempted loads in the MSA pool per grain.
     bank_factor : int
@@ -77,6 +81,7 @@ class SolverConfig:
     k: int = 8
     proposal: str = "ray-gamma"
     tail_safety: float = 0.6
+    weights: str = "jackknife"
     pool_factor: int = 4
     bank_factor: int = 4
     stress_control: str = "auto"
@@ -106,6 +111,7 @@ class SolverConfig:
         need(self.n_grains >= 1, f"number of grains must be >= 1, got {self.n_grains}")
         need(self.k >= 1, f"candidates per grain k must be >= 1, got {self.k}")
         need(self.proposal in PROPOSALS, f"unknown proposal {self.proposal!r}; choose one of {', '.join(PROPOSALS)}")
+        need(self.weights in ("jackknife", "plain"), f"unknown weights {self.weights!r}; choose jackknife or plain")
         need(0 < self.tail_safety <= 1.5, f"tail_safety must lie in (0, 1.5], got {self.tail_safety}")
         need(self.pool_factor >= 1 and self.bank_factor >= 1, "pool_factor and bank_factor must be >= 1")
         need(self.stress_control in ("auto", "rescale", "tilt"),

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import math
+
 import numpy as np
 from scipy import ndimage
 
@@ -207,8 +209,13 @@ class DensityEstimate:
 
 
 def _bandwidth(x: np.ndarray, th: np.ndarray | None, w: np.ndarray, n_eff: float,
-               factor: float) -> tuple[float, float]:
-    """Scott's rule in the estimated dimension d: h = sigma n_eff^(-1/(d+4))."""
+               factor: float, periodic: bool = False) -> tuple[float, float]:
+    """Scott's rule in the estimated dimension d: h = sigma n_eff^(-1/(d+4)).
+
+    On a periodic angle the spread is the circular standard deviation
+    sqrt(-2 ln R), R the mean resultant length (a linear one would see a law
+    centred near the seam as spread over the whole circle).
+    """
     d = 1 if th is None else 2
     def robust_sd(v):
         mean = np.average(v, weights=w)
@@ -220,7 +227,13 @@ def _bandwidth(x: np.ndarray, th: np.ndarray | None, w: np.ndarray, n_eff: float
         return min(sd, iqr) if iqr > 0 else sd
     rule = n_eff ** (-1.0 / (d + 4))
     h_x = factor * robust_sd(x) * rule * (0.9 if d == 1 else 1.0)
-    h_t = 0.0 if th is None else factor * robust_sd(th) * rule
+    if th is None:
+        h_t = 0.0
+    elif periodic:
+        R = abs(np.average(np.exp(1j * th), weights=w))
+        h_t = factor * math.sqrt(-2.0 * math.log(max(R, 1e-12))) * rule
+    else:
+        h_t = factor * robust_sd(th) * rule
     return float(h_x), float(h_t)
 
 
@@ -308,7 +321,7 @@ class ContactBinner:
         ths = None if one_d else np.concatenate([p[1] for p in self._spread])
         ws = np.concatenate([p[2] for p in self._spread])
         n_eff = self.n_eff
-        h_x, h_t = _bandwidth(xs, ths, ws, n_eff, bandwidth_factor)
+        h_x, h_t = _bandwidth(xs, ths, ws, n_eff, bandwidth_factor, self.symmetry.periodic)
         h_x = max(h_x, 0.5 * dx)
         h_t = max(h_t, 0.5 * dth) if not one_d else 0.0
         hist = self.hist.reshape(n_th, grid.n_x + 1)[:, :-1] / (self.w_sum * dx * dth)
@@ -351,6 +364,7 @@ class ContactBinner:
         # continuation: every row decays at kappa beyond x_tail (from its own value there)
         beyond = xc > x_tail
         log_cond[:, beyond] = log_cond[:, [i_tail]] - kappa * (xc[beyond] - x_tail)
+        log_cond -= np.log(np.exp(log_cond).sum(axis=1, keepdims=True) * dx)  # rows stay normalised
         return DensityEstimate(symmetry=self.symmetry, scale=self.scale, x_edges=self.x_edges,
                                theta_edges=self.theta_edges, log_cond=log_cond, joint=joint, x_tail=x_tail,
                                tail_slope=kappa, bandwidth=(h_x, h_t), n_eff=n_eff)
@@ -424,7 +438,7 @@ def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):
     if th is None:
         data = np.concatenate([x, -x])[:, None] / h_x
         ww = np.concatenate([w, w])
-        kde = KernelDensity(bandwidth=1.0, kernel="gaussian").fit(data, sample_weight=ww)
+        kde = KernelDensity(bandwidth=1.0, kernel="gaussian", rtol=1e-6).fit(data, sample_weight=ww)
         dens = np.exp(kde.score_samples(xc[:, None] / h_x)) * 2.0 / h_x
         return dens[None, :]
     P = symmetry.period
@@ -435,7 +449,7 @@ def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):
         for xx in (x, -x):
             xs.append(xx), ts.append(tt), ws.append(w)
     data = np.column_stack([np.concatenate(xs) / h_x, np.concatenate(ts) / h_t])
-    kde = KernelDensity(bandwidth=1.0, kernel="gaussian").fit(data, sample_weight=np.concatenate(ws))
+    kde = KernelDensity(bandwidth=1.0, kernel="gaussian", rtol=1e-6).fit(data, sample_weight=np.concatenate(ws))
     X, T = np.meshgrid(xc, thc)
     q = np.column_stack([X.ravel() / h_x, T.ravel() / h_t])
     # the augmented sample has 6x the mass; the density on the domain is 6x the KDE

@@ -33,7 +33,7 @@ from scipy import special
 
 from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density, kish_ess
-from .population import GrainSample, normalise_log_weights
+from .population import GrainSample, jackknife_weights, normalise_log_weights
 from .scene import Scene, SceneError, Symmetry
 from .start import draw_start_forces
 from .statics import GrainStatics
@@ -138,7 +138,7 @@ class FullSolver:
             t, wt = start.t.ravel(), start.weight.ravel()
         else:
             n = self.statics.n
-            mean_F = 0.25 * np.pi * 0.5 * self.target.mean()
+            mean_F = 0.39 * self.target.sum()  # the paper's <F> = 0.39 at t = 1
             F = draw_start_forces(start, 4 * n, mean_F, rng)
             dens = self._estimate(F, self._theta_red.ravel(), None)
             t, wt = np.full(n, self.target.sum()), np.ones(n)
@@ -194,15 +194,24 @@ class FullSolver:
         w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
         lam = state.lam
         if self.control == "tilt":
-            lam = self._solve_lambda(lam, logw, w_x, w_y)
+            if self.scene.stress.isotropic:
+                lam = self._solve_lambda(lam, logw, w_x, w_y)
+            else:
+                # the ratio by a tilt along w_x - w_y, the scale by a flat rescale below: a 2-D tilt
+                # over k candidates per grain would need |lambda| far beyond what k draws resolve
+                lam = self._solve_anisotropy(lam, logw, w_x, w_y)
             logw -= lam[0] * w_x + lam[1] * w_y
         W, ess = self.normalise(logw)
         diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()),
                     ess_global=float(kish_ess(W) / (n * k)),
                     tail_log_weight_slope=_tail_slope(logw, t * G * (0.5 * dens.tail_slope / dens.scale)),
-                    tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]))
+                    tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]),
+                    tilt_reached=float(getattr(self, "tilt_reached", True)))
+        if cfg.weights == "jackknife":
+            W = jackknife_weights(W)
+            diag["negative_weight_fraction"] = float(np.mean(W < 0))
         self._check_weights(diag)
-        if self.control == "rescale":
+        if self.control == "rescale" or not self.scene.stress.isotropic:
             growth = float(np.sum(W * t) / n / self.target.sum())
             t /= growth
             diag["growth"] = growth
@@ -253,17 +262,47 @@ class FullSolver:
                 f"importance weights degenerate: mean per-grain ESS {diag['ess']:.3f}, min "
                 f"{diag['ess_min']:.3g}, global {diag['ess_global']:.3g} (k = {self.config.k})"), stacklevel=3)
 
+    def _solve_anisotropy(self, lam0, logw, w_x, w_y):
+        """lambda_x = -lambda_y = l with mean(w_x) / mean(w_y) = target ratio (a 1-D monotone root)."""
+        from scipy.optimize import brentq
+
+        rho = self.target[0] / self.target[1]
+        b, a = w_x - w_y, w_x - rho * w_y
+        scale = float(np.mean(w_x + w_y))
+
+        def g(l):
+            W, _ = normalise_log_weights(logw - l * b)
+            return float(np.mean(np.sum(W * a, axis=1))) / scale
+
+        lim = 10.0 / scale
+        lo = hi = float(np.clip(lam0[0], -lim, lim))
+        g0 = g(lo)
+        step = 0.1 / scale
+        # g falls as l grows (the tilt moves weight from w_x to w_y); bracket the root
+        while g0 * g(hi) > 0 and abs(hi) < lim:
+            hi = float(np.clip(hi + (step if g0 > 0 else -step), -lim, lim))
+            step *= 2
+        if g0 * g(hi) > 0:
+            self.tilt_reached = False
+            return np.array([hi, -hi])
+        self.tilt_reached = True
+        l = lo if g0 == 0 else brentq(g, min(lo, hi), max(lo, hi), xtol=1e-10 / scale)
+        return np.array([l, -l])
+
     def _solve_lambda(self, lam0, logw, w_x, w_y):
         def moments(lam):
-            W, _ = normalise_log_weights(logw - (lam[0] * w_x + lam[1] * w_y))
+            lw = logw - (lam[0] * w_x + lam[1] * w_y)
+            m = lw.max(axis=1, keepdims=True)
+            D = float(np.mean(np.log(np.exp(lw - m).sum(axis=1)) + m[:, 0]))
+            W, _ = normalise_log_weights(lw)
             mx, my = np.sum(W * w_x, axis=1), np.sum(W * w_y, axis=1)
             cxx = np.sum(W * w_x * w_x, axis=1) - mx * mx
             cxy = np.sum(W * w_x * w_y, axis=1) - mx * my
             cyy = np.sum(W * w_y * w_y, axis=1) - my * my
-            return (np.array([mx.mean(), my.mean()]),
+            return (D, np.array([mx.mean(), my.mean()]),
                     np.array([[cxx.mean(), cxy.mean()], [cxy.mean(), cyy.mean()]]))
 
-        lam, _ = solve_tilt(moments, tuple(self.target), tuple(lam0))
+        lam, self.tilt_reached = solve_tilt(moments, tuple(self.target), tuple(lam0))
         return lam
 
 

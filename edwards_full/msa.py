@@ -110,8 +110,7 @@ class MSASolver:
             return MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), np.zeros(2), q_log)
         n = self.config.n_grains
         theta = sample_fabric(self.scene.fabric, n, rng).ravel()
-        # <w_x> = 2 <F_x> and <F_x> = (2/pi) <F> for isotropic angles
-        mean_F = 0.25 * np.pi * 0.5 * self.target.mean()
+        mean_F = 0.39 * self.target.sum()  # the paper's <F> = 0.39 at t = 1
         F = draw_start_forces(start, 4 * n, mean_F, rng)
         return MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), np.zeros(2), q_log)
 
@@ -169,14 +168,16 @@ class MSASolver:
         sample = GrainSample(statics, s[:, None], t[:, None], np.ones((n, 1)))
         F, theta, _ = sample.contacts()
         new = MSAState(np.abs(F * np.cos(theta)), np.abs(F * np.sin(theta)), lam, q_log)
-        diag.update(lambda_x=float(lam[0]), lambda_y=float(lam[1]), ess=1.0, ess_global=1.0)
+        diag.update(lambda_x=float(lam[0]), lambda_y=float(lam[1]), ess=1.0, ess_global=1.0,
+                    tilt_reached=float(getattr(self, "tilt_reached", True)))
         return new, sample, diag
 
     # -- exponential tilting ------------------------------------------------------
     def _solve_lambda(self, lam0, w_x, w_y, lo, hi):
         def moments(lam):
             logw = -(lam[0] * w_x + lam[1] * w_y)
-            e = np.exp(logw - logw.max())
+            shift = logw.max()
+            e = np.exp(logw - shift)
             cols = np.stack([e, e * w_x, e * w_y, e * w_x * w_x, e * w_x * w_y, e * w_y * w_y])
             c = np.concatenate([np.zeros((6, 1)), np.cumsum(cols, axis=1)], axis=1)
             seg = c[:, hi] - c[:, lo]  # (6, n)
@@ -185,9 +186,11 @@ class MSASolver:
             cxx, cxy, cyy = seg[3] / z - mx * mx, seg[4] / z - mx * my, seg[5] / z - my * my
             mean = np.array([mx.mean(), my.mean()])
             cov = np.array([[cxx.mean(), cxy.mean()], [cxy.mean(), cyy.mean()]])
-            return mean, cov
+            with np.errstate(divide="ignore"):
+                D = float(np.mean(np.log(z / (hi - lo)))) + shift
+            return D, mean, cov
 
-        lam, _ = solve_tilt(moments, tuple(self.target), tuple(lam0))
+        lam, self.tilt_reached = solve_tilt(moments, tuple(self.target), tuple(lam0))
         return lam
 
     # -- paper protocol: angles and loads together, keep the stable ones -------------

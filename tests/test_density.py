@@ -1,0 +1,185 @@
+"""The density module on analytic laws, with fixed seeds.
+
+Tolerances: the reflection estimator at F = 0 has the exact expectation
+E f(0) = 2 int_0^inf phi_h(x) f(x) dx for the bandwidth h it reports, and
+standard deviation sqrt(4 f(0) R(K) / (n_eff h)) with R(K) = 1/(2 sqrt(pi))
+for the Gaussian kernel (the reflection doubles the kernel at the boundary).
+Every check allows 4 of those standard deviations plus the binning bias
+(half a bin times the slope, stated per test).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy import special, stats
+
+from edwards_full.density import GridSpec, estimate_density, kish_ess
+from edwards_full.scene import Symmetry
+
+SEED = 777
+ISO = Symmetry("isotropic")
+
+
+def _sd_at_zero(f0: float, n_eff: float, h: float) -> float:
+    return math.sqrt(4 * f0 / (2 * math.sqrt(math.pi)) / (n_eff * h))
+
+
+def _p0(est) -> float:
+    return float(np.exp(est.log_pdf(np.array([0.0]), np.array([0.0])))[0] * est.scale)
+
+
+def test_exponential_density_at_zero_is_not_halved():
+    """e^-x, n = 10^5: E f(0) = 2 e^{h^2/2} (1 - Phi(h)) for the reflection estimator."""
+    n = 100_000
+    x = np.random.default_rng(SEED).exponential(1.0, n)
+    est = estimate_density(x, None, None, ISO)
+    h = est.bandwidth[0] * est.scale  # in units of the data
+    expected = 2 * math.exp(h * h / 2) * stats.norm.sf(h)
+    binning = 0.5 * est.dx * est.scale  # half a bin times |f'(0)| = 1
+    # P(F) = p(x)/scale, so the density of the data at 0 is p(0)/scale
+    got = _p0(est) / est.scale
+    assert abs(got - expected) < 4 * _sd_at_zero(1.0, n, h) + binning
+    # a plain KDE (no reflection) would give about 1/2: far outside
+    assert got > 0.8
+
+
+def test_weighted_exponential_uses_kish_ess():
+    """Importance sample: x ~ U(0, 12), weights e^-x; the spread uses n_eff, not n."""
+    rng = np.random.default_rng(SEED)
+    x = rng.uniform(0.0, 12.0, 200_000)
+    w = np.exp(-x)
+    est = estimate_density(x, None, w, ISO)
+    n_eff = kish_ess(w)
+    assert est.n_eff == pytest.approx(n_eff)
+    assert n_eff < 0.3 * x.size
+    h = est.bandwidth[0] * est.scale
+    expected = 2 * math.exp(h * h / 2) * stats.norm.sf(h)
+    got = _p0(est) / est.scale
+    assert abs(got - expected) < 4 * _sd_at_zero(1.0, n_eff, h) + 0.5 * est.dx * est.scale
+
+
+def test_half_normal_density_at_zero():
+    """Half-normal: f(0) = sqrt(2/pi), f'(0) = 0; E f(0) = 2 / sqrt(2 pi (1 + h^2)) exactly."""
+    n = 100_000
+    x = np.abs(np.random.default_rng(SEED).normal(0.0, 1.0, n))
+    est = estimate_density(x, None, None, ISO)
+    h = est.bandwidth[0] * est.scale
+    expected = 2 / math.sqrt(2 * math.pi * (1 + h * h))
+    got = _p0(est) / est.scale
+    assert abs(got - expected) < 4 * _sd_at_zero(math.sqrt(2 / math.pi), n, h) + 1e-3
+
+
+def test_density_integrates_to_one_and_conditions_per_row():
+    rng = np.random.default_rng(SEED)
+    th = rng.uniform(0, np.pi / 4, 50_000)
+    F = rng.exponential(1.0 + th, th.size)  # scale depends on angle
+    est = estimate_density(F, th, None, Symmetry("quarter-mirror"))
+    rows = np.exp(est.log_cond).sum(axis=1) * est.dx
+    assert np.allclose(rows, 1.0, atol=1e-9)  # renormalised after the tail continuation
+    assert est.joint.sum() * est.dx * (est.theta_edges[1]) == pytest.approx(1.0, abs=2e-3)
+    # the conditional mean follows the angle: rows near pi/4 are wider
+    means = (np.exp(est.log_cond) * est.x_centers).sum(axis=1) * est.dx
+    assert means[-1] > means[0] * 1.3
+
+
+def test_von_mises_angle_shows_no_seam_at_zero():
+    """Full circle: a von Mises law centred at 0.4 rad, estimated with wrapping.
+
+    The two bins beside theta = 0 = 2 pi must agree with each other and with the
+    analytic density there (smoothing bias of the angle kernel about
+    h^2 f''/2 < 3 %, noise about 2 % per bin at 4 sigma); reflection instead of
+    wrapping breaks the continuity and fails.
+    """
+    rng = np.random.default_rng(SEED)
+    kappa, mu = 2.0, 0.4
+    th = np.mod(rng.vonmises(mu, kappa, 200_000), 2 * np.pi)
+    F = rng.exponential(1.0, th.size)
+    full = Symmetry("full")
+    grid = GridSpec(n_theta=64)
+    est = estimate_density(F, th, None, full, grid=grid)
+    marg = est.joint.sum(axis=1) * est.dx
+    analytic = np.exp(kappa * np.cos(est.theta_centers - mu)) / (2 * np.pi * special.i0(kappa))
+    assert abs(marg[0] - marg[-1]) / analytic[[0, -1]].mean() < abs(analytic[0] - analytic[-1]) / analytic[
+        [0, -1]].mean() + 0.05
+    assert np.max(np.abs(marg / analytic - 1)) < 0.08
+
+    # the wrong boundary: estimate on "reflect" semantics over the same domain
+    class NoWrap(Symmetry):
+        @property
+        def periodic(self):
+            return False
+
+    bad = estimate_density(F, th, None, NoWrap("full"), grid=grid).joint.sum(axis=1) * est.dx
+    assert np.max(np.abs(bad / analytic - 1)) > 0.08
+
+
+def test_fast_and_exact_paths_agree():
+    """Binned-and-filtered against scikit-learn KernelDensity on the same bandwidths.
+
+    They differ by the binning only: assigning a contact to its bin centre
+    adds a smoothing of variance (bin)^2/12, with bins of 1/40 of the mean in
+    F and pi/256 in theta against bandwidths about 4x wider, a relative
+    difference of order (1/4)^2/12 * (curvature) < 2 % RMS where the density
+    exceeds 5 % of its peak.
+    """
+    rng = np.random.default_rng(SEED)
+    th = rng.uniform(0, np.pi / 4, 4000)
+    F = rng.gamma(2.0, 0.5, th.size)
+    w = rng.uniform(0.5, 1.5, th.size)
+    grid = GridSpec(x_max=8.0, n_x=320, n_theta=64)
+    sym = Symmetry("quarter-mirror")
+    fast = estimate_density(F, th, w, sym, grid=grid)
+    exact = estimate_density(F, th, w, sym, grid=grid, path="exact")
+    assert fast.bandwidth == exact.bandwidth
+    big = exact.joint > 0.05 * exact.joint.max()
+    rel = fast.joint[big] / exact.joint[big] - 1
+    assert math.sqrt(np.mean(rel ** 2)) < 0.02
+    one = estimate_density(F, None, w, ISO, grid=grid)
+    one_x = estimate_density(F, None, w, ISO, grid=grid, path="exact")
+    big = one_x.joint > 0.05 * one_x.joint.max()
+    assert np.max(np.abs(one.joint[big] / one_x.joint[big] - 1)) < 0.02
+
+
+def test_far_tail_is_continued_not_truncated():
+    """Beyond the last well-sampled point the log density falls linearly at the fitted rate.
+
+    For e^-x (n = 10^5) the fitted rate is 1 within 10 % (the fit window is
+    4 units long with about 10^3 samples); a truncated tail (log p = -690)
+    would make every candidate reaching it weightless.
+    """
+    x = np.random.default_rng(SEED).exponential(1.0, 100_000)
+    est = estimate_density(x, None, None, ISO)
+    assert est.x_tail < 14.0
+    assert abs(est.tail_slope - 1.0) < 0.1
+    far = np.array([20.0, 30.0, 60.0])
+    lp = est.log_pdf(far * est.scale, np.zeros(3))
+    assert np.all(np.isfinite(lp))
+    assert np.allclose(np.diff(lp) / np.diff(far), -est.tail_slope, rtol=1e-6)
+    # continuous at the grid's end
+    xe = est.x_centers[-1]
+    left = est.log_pdf(np.array([xe - 1e-6]) * est.scale, np.zeros(1))
+    right = est.log_pdf(np.array([xe + 1e-6]) * est.scale, np.zeros(1))
+    assert abs(left - right)[0] < 1e-4
+
+
+def test_sampling_the_estimate_reproduces_it():
+    """Inverse-CDF draws from the gridded law: KS against the grid CDF below 1.63/sqrt(n)."""
+    rng = np.random.default_rng(SEED)
+    x = rng.gamma(2.0, 1.0, 100_000)
+    est = estimate_density(x, None, None, ISO)
+    draws = est.sample(np.zeros(20_000, dtype=int), rng) / est.scale
+    p = np.exp(est.log_cond[0]) * est.dx
+    cdf = np.concatenate([[0], np.cumsum(p)]) / p.sum()
+    model = lambda v: np.interp(v, est.x_edges, cdf)
+    assert stats.kstest(draws, model).statistic < 1.63 / math.sqrt(draws.size)
+
+
+def test_bad_inputs_are_refused():
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        estimate_density(np.array([1.0, np.nan]), None, None, ISO)
+    with pytest.raises(FloatingPointError, match="zero"):
+        estimate_density(np.array([1.0, 2.0]), None, np.zeros(2), ISO)
+    with pytest.raises(ValueError, match="path"):
+        estimate_density(np.array([1.0, 2.0]), None, None, ISO, path="fft")

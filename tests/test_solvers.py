@@ -1,0 +1,226 @@
+"""The MSTE and full solvers, the driver and the stress control, at fixed seeds.
+
+Scale of the checks: N = 20 000 grains.  The Monte Carlo noise of P_f is
+measured, not assumed: ``noise_floor`` is the L1 distance between the P_f of
+the even and odd grains over sqrt 2, i.e. the expected L1 distance between
+two independent full-size estimates.  Tolerances are stated in multiples of
+it (4 for "the same law", and "wrong" solvers must differ by more than 8).
+"""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from edwards_full import Scene, SolverConfig, Stress, solve
+from edwards_full.config import ConfigError
+from edwards_full.fixedpoint import (FixedPointDriver, NonConvergenceWarning, SolverFailure, pf_histogram,
+                                     residual_grid)
+from edwards_full.full import FullSolver, ProposalTailWarning
+from edwards_full.msa import MSASolver, make_statics
+from edwards_full.population import jackknife_weights, normalise_log_weights
+from edwards_full.scene import SceneError
+
+N = 20_000
+EDGES = residual_grid()
+
+
+def l1(p, q):
+    return float(np.sum(np.abs(p - q) * np.diff(EDGES)))
+
+
+@pytest.fixture(scope="module")
+def msa1():
+    return solve(Scene(), SolverConfig(method="msa-1", n_grains=N), seed=11)
+
+
+@pytest.fixture(scope="module")
+def full():
+    return solve(Scene(), SolverConfig(method="full", n_grains=N, k=8), seed=11)
+
+
+def floor(sol):
+    return float(np.mean(sol.result.history["noise_floor"][-4:]))
+
+
+def test_msa_converges_and_keeps_the_statics(msa1):
+    assert msa1.converged
+    sample = msa1.sample
+    F = sample.forces()
+    assert np.all(F >= -1e-12)
+    ds = msa1.dataset
+    assert ds.attrs["converged"] == 1
+    assert float(ds.ratio_wx_Fx) == pytest.approx(2.0, abs=1e-9)  # <w_x> = 2 <F_x> by statics
+    assert np.mean(sample.t) == pytest.approx(1.0, rel=1e-9)  # flat rescale to <t> = 1
+    # the paper: <F> = 0.39 at t = 1; the exact protocol lands within a few per cent
+    assert 0.35 < float(ds.mean_F_t1) < 0.42
+
+
+def test_exact_protocol_keeps_the_fabric(msa1, full):
+    """Every output grain is one of the solver's grains, each exactly once."""
+    for sol in (msa1, full):
+        assert sol.sample.n == sol.config.n_grains * sol.config.n_avg
+        assert np.array_equal(sol.sample.theta[:N], sol.solver.statics.theta)
+
+
+def test_msa_methods_agree_within_the_noise(msa1):
+    """Method 1 vs method 2 (the paper: indistinguishable).  Measured here at N = 20 000."""
+    m2 = solve(Scene(), SolverConfig(method="msa-2", n_grains=N), seed=12)
+    other = solve(Scene(), SolverConfig(method="msa-1", n_grains=N), seed=13)
+    p1, p2, p1b = (pf_histogram(s.sample) for s in (msa1, m2, other))
+    seed_spread = l1(p1, p1b)
+    # pooled over 4 iterations; the noise floor of a single iteration bounds the seed spread
+    assert seed_spread < 4 * floor(msa1)
+    # method 2 may differ from method 1 (that is the measurement), but not grossly
+    assert l1(p1, p2) < 0.1
+
+
+@pytest.mark.parametrize("start", ["uniform", "half-normal"])
+def test_msa_start_laws_meet(msa1, start):
+    other = solve(Scene(), SolverConfig(method="msa-1", n_grains=N, start=start), seed=11)
+    assert other.converged
+    assert l1(pf_histogram(other.sample), pf_histogram(msa1.sample)) < 4 * floor(msa1)
+
+
+def test_paper_protocol_flattens_the_stable_angle_law():
+    sol = solve(Scene(protocol="paper"), SolverConfig(method="msa-1", n_grains=50_000), seed=3)
+    p = sol.dataset.P_theta.values
+    # 32 bins of 4 * 200 000 angles: 0.6 % noise per bin; flat within 2 % everywhere
+    assert np.max(np.abs(p - 1)) < 0.02
+    exact = solve(Scene(), SolverConfig(method="msa-1", n_grains=50_000), seed=3).dataset.P_theta.values
+    assert np.max(np.abs(exact - 1)) > 0.05  # the exact fabric has its exclusion notches
+
+
+def test_full_converges_with_healthy_weights(full):
+    assert full.converged
+    h = full.result.history
+    assert 0.5 < h["ess"][-1] <= 1.0 and 0.5 < h["ess_global"][-1] <= 1.0
+    assert h["tail_log_weight_slope"][-1] < 0  # proposal heavier than the target
+    assert float(full.dataset.ratio_wx_Fx) == pytest.approx(2.0, abs=1e-6)
+
+
+def test_full_is_a_fixed_point(full):
+    """Fed back with a new seed, one more iteration moves P_f by no more than the noise."""
+    solver = full.solver
+    rng = np.random.default_rng(99)
+    p_before = pf_histogram(full.sample)
+    _, sample, _ = solver.step(full.result.state, rng)
+    assert l1(pf_histogram(sample), p_before) < 4 * floor(full)
+
+
+def test_full_from_the_msa_solution_meets_the_full_solution(full, msa1):
+    cfg = SolverConfig(method="full", n_grains=N, k=8)
+    other = solve(Scene(), cfg, seed=11, start=msa1.sample)
+    assert other.converged
+    assert l1(pf_histogram(other.sample), pf_histogram(full.sample)) < 4 * floor(full)
+
+
+class NoSquareRoot(FullSolver):
+    upsilon_power = 1.0
+
+
+class GlobalNormalisation(FullSolver):
+    @staticmethod
+    def normalise(logw):
+        w = np.exp(logw - logw.max())
+        w *= w.shape[0] / w.sum()  # the whole population's weights sum to n: grains no longer count once
+        ess = np.ones(w.shape[0])
+        return w, ess
+
+
+def _run_wrong(wrong):
+    scene, cfg = Scene(), SolverConfig(method="full", n_grains=N, k=8, max_iter=25, weights="plain")
+    rng_f = np.random.default_rng(np.random.SeedSequence(11).spawn(2)[0])
+    solver = wrong(scene, cfg, make_statics(scene, cfg, rng_f))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonConvergenceWarning)  # a wrong recursion may never settle
+        return FixedPointDriver(solver, cfg).run("exponential", np.random.default_rng(5))
+
+
+def test_global_normalisation_is_detected(full):
+    """Normalising the weights over the population, not per grain, no longer keeps the fabric.
+
+    Per grain, every grain's candidate weights sum to 1, so the weighted mean
+    of any function of the angles equals its fabric mean exactly.  Globally
+    normalised, grains with larger load integrals count more: the weighted
+    mean stable-interval width moves by more than 8 standard errors
+    (SE = sd(width) / sqrt(N)).
+    """
+    for solver_cls, must_move in ((FullSolver, False), (GlobalNormalisation, True)):
+        res = _run_wrong(solver_cls)
+        width = res.pooled.statics.width
+        gw = res.pooled.weight.sum(axis=1)
+        shift = abs(np.average(width, weights=gw) - width.mean())
+        se = width.std() / np.sqrt(N)
+        assert (shift > 8 * se) == must_move, (solver_cls.__name__, shift / se)
+
+
+def test_dropping_the_square_root_is_detected(full):
+    """Without the square root of Eq. (transport) P_f moves by far more than the noise (or breaks down)."""
+    try:
+        res = _run_wrong(NoSquareRoot)
+    except SolverFailure:
+        return  # detected: the wrong recursion breaks down (its weights degenerate)
+    assert l1(pf_histogram(res.pooled), pf_histogram(full.sample)) > 8 * floor(full)
+
+
+def test_light_tailed_proposal_is_detected():
+    cfg = SolverConfig(method="full", n_grains=5000, k=8, proposal="light-tail", max_iter=6, min_iter=6)
+    with pytest.warns(ProposalTailWarning, match="lighter than the target"):
+        solve(Scene(), cfg, seed=2)
+
+
+def test_k_one_is_refused():
+    with pytest.raises(SceneError, match="k = 1"):
+        solve(Scene(), SolverConfig(method="full", n_grains=1000, k=1), seed=0)
+
+
+def test_tilt_reaches_an_anisotropic_stress():
+    """<w_x>/<w_y> = 1.5 within 1 % under exponential tilting (both solvers)."""
+    scene = Scene(stress=Stress(0.6, 0.4))
+    for method in ("msa-1", "full"):
+        sol = solve(scene, SolverConfig(method=method, n_grains=10_000, k=8, max_iter=40), seed=4)
+        s = sol.sample
+        ratio = np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)
+        assert ratio == pytest.approx(1.5, rel=0.01)
+        assert sol.dataset.attrs["stress_control"] == "tilt"
+        assert abs(sol.dataset.attrs["lambda_x"] - sol.dataset.attrs["lambda_y"]) > 0
+
+
+def test_not_converging_warns_and_keeps_the_result():
+    cfg = SolverConfig(method="msa-1", n_grains=2000, max_iter=2, min_iter=2)
+    with pytest.warns(NonConvergenceWarning, match="not converged"):
+        sol = solve(Scene(), cfg, seed=1)
+    assert not sol.converged and sol.dataset.attrs["converged"] == 0
+    assert sol.sample is not None and np.isfinite(sol.dataset.P_f.values).all()
+
+
+def test_jackknife_removes_the_ratio_bias():
+    """E[sum w h / sum w] for w ~ Gamma(4), h = w, k = 4: plain is biased, jackknife is not.
+
+    Exact: E[w^2]/E[w] = 5.  Over 200 000 rows the standard error is about
+    0.003; the plain estimate is biased by about -0.29 (order 1/k), the
+    jackknife by about -0.1 (order 1/k^2, the part this law's heavy weights
+    leave): each is held to its own band.
+    """
+    rng = np.random.default_rng(0)
+    w = rng.gamma(4.0, 1.0, (200_000, 4))
+    W, _ = normalise_log_weights(np.log(w))
+    J = jackknife_weights(W)
+    plain = np.mean(np.sum(W * w, axis=1))
+    jack = np.mean(np.sum(J * w, axis=1))
+    assert np.allclose(J.sum(axis=1), 1.0)
+    assert abs(plain - 5.0) > 0.2
+    assert abs(jack - 5.0) < 0.15
+    assert abs(jack - 5.0) < 0.5 * abs(plain - 5.0)
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(n_grains=0), "number of grains"), (dict(n_grains=-5), "number of grains"),
+    (dict(method="msa-3"), "unknown method"), (dict(damping=0.0), "damping"),
+    (dict(bandwidth_factor=-1.0), "bandwidth"), (dict(start="gaussian"), "start law"),
+])
+def test_bad_config_is_refused(kw, match):
+    with pytest.raises(ConfigError, match=match):
+        SolverConfig(**kw)
