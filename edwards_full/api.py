@@ -205,7 +205,11 @@ def load_checkpoint(path, solver, scene: Scene, config: SolverConfig, seed: int)
     a = ds.attrs
     if not a.get("edwards_full_checkpoint"):
         raise ValueError(f"{p} is not an edwards_full checkpoint")
-    if a["scene"] != scene.to_json() or a["config"] != config.to_json() or int(a["seed"]) != int(seed):
+    def physics(cfg_json: str) -> str:  # how long to run may change on resume; nothing else may
+        return SolverConfig.from_json(cfg_json).replace(max_iter=1, min_iter=1).to_json()
+
+    if a["scene"] != scene.to_json() or physics(a["config"]) != physics(config.to_json()) \
+            or int(a["seed"]) != int(seed):
         raise ValueError(f"checkpoint {p} was written for another scene, config or seed")
     history = {k: [float(x) for x in ds[k].values] for k in ds.data_vars if ds[k].dims == ("iteration",)}
     lam = np.asarray(json.loads(a["lam"]), float)

@@ -57,16 +57,25 @@ class GridSpec:
     tail_count : float
         Effective number of samples that must lie beyond a point for the
         smoothed estimate to be trusted there; the tail starts where fewer do.
+    boundary : {"linear", "reflect"}
+        Treatment of F = 0.  ``reflect``: the reflection estimator, whose
+        bias at the boundary is O(h) when P'(0) != 0 (P_f rises from P_f(0));
+        ``linear`` (default): the local-linear boundary kernel within 4 h of
+        0 (bias O(h^2)), reflection elsewhere.  The recursion amplifies a
+        bias in P(0) several times, so this matters (README).
     """
 
     x_max: float = 16.0
     n_x: int = 640
     n_theta: int = 32
     tail_count: float = 200.0
+    boundary: str = "linear"
 
     def __post_init__(self) -> None:
         if self.x_max <= 0 or self.n_x < 8 or self.n_theta < 1 or self.tail_count <= 0:
             raise ValueError(f"bad density grid {self}")
+        if self.boundary not in ("linear", "reflect"):
+            raise ValueError(f"unknown boundary treatment {self.boundary!r}; choose linear or reflect")
 
 
 @dataclass
@@ -331,6 +340,13 @@ class ContactBinner:
             sig = (0.0 if one_d else h_t / dth, h_x / dx)
             modes = ("wrap" if self.symmetry.periodic else "reflect", "reflect")
             joint = ndimage.gaussian_filter(hist, sigma=sig, mode=modes, truncate=4.0)
+            if grid.boundary == "linear":
+                rows = hist if one_d else ndimage.gaussian_filter1d(hist, h_t / dth, axis=0, mode=modes[0],
+                                                                   truncate=4.0)
+                m = min(int(np.ceil(4.0 * h_x / dx)), grid.n_x)
+                mass = joint.sum()
+                joint[:, :m] = rows @ _local_linear_kernel(m, grid.n_x, dx, h_x).T
+                joint *= mass / joint.sum()  # the boundary kernel moves a little mass; keep the total
         else:
             x, th, w = exact_sample
             joint = _exact_joint(x, th, w, self.symmetry, self.x_edges, self.theta_edges, h_x, h_t)
@@ -428,6 +444,31 @@ def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.nd
     binner.add(F, w, th, rows)
     exact = (F / sigma, th, w) if path == "exact" else None
     return binner.finish(bandwidth_factor, exact_sample=exact)
+
+
+def _local_linear_kernel(m: int, n_x: int, dx: float, h: float) -> np.ndarray:
+    """Weights of the local-linear boundary kernel for the first ``m`` bin centres.
+
+    For x = p h from the boundary, K_LC(z) = (a2 - a1 z) phi(z) / (a0 a2 - a1^2)
+    on z = (x - u)/h <= p, with a_l the moments of phi truncated at p: it
+    reproduces constants and straight lines exactly, so the bias at F = 0 is
+    O(h^2) instead of the reflection estimator's O(h) (Jones 1993).
+
+    Returns
+    -------
+    ndarray, shape (m, n_x)
+        Row i maps bin masses' densities to the estimate at centre i.
+    """
+    from scipy.stats import norm
+
+    x = (np.arange(m) + 0.5)[:, None] * dx
+    u = (np.arange(n_x) + 0.5)[None, :] * dx
+    p = x / h
+    a0, a1 = norm.cdf(p), -norm.pdf(p)
+    a2 = a0 - p * norm.pdf(p)
+    z = (x - u) / h
+    K = (a2 - a1 * z) * norm.pdf(z) / (a0 * a2 - a1 ** 2) / h
+    return K * dx
 
 
 def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):

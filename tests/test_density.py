@@ -1,11 +1,13 @@
 """The density module on analytic laws, with fixed seeds.
 
-Tolerances: the reflection estimator at F = 0 has the exact expectation
-E f(0) = 2 int_0^inf phi_h(x) f(x) dx for the bandwidth h it reports, and
-standard deviation sqrt(4 f(0) R(K) / (n_eff h)) with R(K) = 1/(2 sqrt(pi))
-for the Gaussian kernel (the reflection doubles the kernel at the boundary).
-Every check allows 4 of those standard deviations plus the binning bias
-(half a bin times the slope, stated per test).
+Tolerances at F = 0.  The default estimate there is the local-linear
+boundary kernel applied to the histogram: f(0) = sum_j K_j H_j, so for a
+known law its expectation is exactly sum_j K_j p_j / dx (p_j the bin
+probabilities) and its variance sum_j K_j^2 p_j / (n_eff dx^2).  Every check
+allows 4 of those standard deviations around that exact expectation, and
+separately bounds the expectation's own distance from the true f(0) (the
+O(h^2) bias).  The reflection estimator (``boundary="reflect"``), checked
+the same way, has the O(h) bias the linear one removes.
 """
 from __future__ import annotations
 
@@ -15,34 +17,42 @@ import numpy as np
 import pytest
 from scipy import special, stats
 
-from edwards_full.density import GridSpec, estimate_density, kish_ess
+from edwards_full.density import GridSpec, _local_linear_kernel, estimate_density, kish_ess
 from edwards_full.scene import Symmetry
 
 SEED = 777
 ISO = Symmetry("isotropic")
 
 
-def _sd_at_zero(f0: float, n_eff: float, h: float) -> float:
-    return math.sqrt(4 * f0 / (2 * math.sqrt(math.pi)) / (n_eff * h))
-
-
 def _p0(est) -> float:
-    return float(np.exp(est.log_pdf(np.array([0.0]), np.array([0.0])))[0] * est.scale)
+    """The estimate's density of the data at F = 0 (first bin centre)."""
+    return float(np.exp(est.log_pdf(np.array([0.0]), np.array([0.0])))[0])
+
+
+def _expected_p0(est, cdf, n_eff):
+    """Exact mean and sd of the boundary estimate at the first bin centre, in data units."""
+    dx = est.dx * est.scale
+    edges = est.x_edges * est.scale
+    p = np.diff(cdf(edges))
+    K = _local_linear_kernel(1, est.x_edges.size - 1, dx, est.bandwidth[0] * est.scale)[0]
+    mean = float(K @ p / dx)
+    sd = float(np.sqrt(np.sum(K * K * p) / n_eff) / dx)
+    return mean, sd
 
 
 def test_exponential_density_at_zero_is_not_halved():
-    """e^-x, n = 10^5: E f(0) = 2 e^{h^2/2} (1 - Phi(h)) for the reflection estimator."""
+    """e^-x, n = 10^5: the estimate at 0 sits on its exact expectation, which is within O(h^2) of 1."""
     n = 100_000
     x = np.random.default_rng(SEED).exponential(1.0, n)
     est = estimate_density(x, None, None, ISO)
-    h = est.bandwidth[0] * est.scale  # in units of the data
-    expected = 2 * math.exp(h * h / 2) * stats.norm.sf(h)
-    binning = 0.5 * est.dx * est.scale  # half a bin times |f'(0)| = 1
-    # P(F) = p(x)/scale, so the density of the data at 0 is p(0)/scale
-    got = _p0(est) / est.scale
-    assert abs(got - expected) < 4 * _sd_at_zero(1.0, n, h) + binning
-    # a plain KDE (no reflection) would give about 1/2: far outside
-    assert got > 0.8
+    mean, sd = _expected_p0(est, stats.expon.cdf, n)
+    assert abs(_p0(est) - mean) < 4 * sd
+    h = est.bandwidth[0] * est.scale
+    assert abs(mean - math.exp(-0.5 * est.dx * est.scale)) < 2 * h * h  # O(h^2): f''(0) = 1
+    # the reflection estimator is biased by about -0.8 h (f'(0) = -1), a plain KDE halves it
+    refl = estimate_density(x, None, None, ISO, grid=GridSpec(boundary="reflect"))
+    assert abs(_p0(refl) - 1.0) > 0.5 * h
+    assert _p0(est) > 0.9
 
 
 def test_weighted_exponential_uses_kish_ess():
@@ -54,21 +64,19 @@ def test_weighted_exponential_uses_kish_ess():
     n_eff = kish_ess(w)
     assert est.n_eff == pytest.approx(n_eff)
     assert n_eff < 0.3 * x.size
-    h = est.bandwidth[0] * est.scale
-    expected = 2 * math.exp(h * h / 2) * stats.norm.sf(h)
-    got = _p0(est) / est.scale
-    assert abs(got - expected) < 4 * _sd_at_zero(1.0, n_eff, h) + 0.5 * est.dx * est.scale
+    # weighted: the variance of each bin is sum w^2 / (sum w)^2 * p / dx^2-like; the Kish n_eff is its scale
+    mean, sd = _expected_p0(est, lambda v: stats.expon.cdf(np.minimum(v, 12.0)) / stats.expon.cdf(12.0), n_eff)
+    assert abs(_p0(est) - mean) < 4 * sd
 
 
 def test_half_normal_density_at_zero():
-    """Half-normal: f(0) = sqrt(2/pi), f'(0) = 0; E f(0) = 2 / sqrt(2 pi (1 + h^2)) exactly."""
+    """Half-normal: f(0) = sqrt(2/pi), f'(0) = 0."""
     n = 100_000
     x = np.abs(np.random.default_rng(SEED).normal(0.0, 1.0, n))
     est = estimate_density(x, None, None, ISO)
-    h = est.bandwidth[0] * est.scale
-    expected = 2 / math.sqrt(2 * math.pi * (1 + h * h))
-    got = _p0(est) / est.scale
-    assert abs(got - expected) < 4 * _sd_at_zero(math.sqrt(2 / math.pi), n, h) + 1e-3
+    mean, sd = _expected_p0(est, stats.halfnorm.cdf, n)
+    assert abs(_p0(est) - mean) < 4 * sd
+    assert abs(mean - math.sqrt(2 / math.pi)) < 2 * (est.bandwidth[0] * est.scale) ** 2
 
 
 def test_density_integrates_to_one_and_conditions_per_row():
@@ -128,7 +136,7 @@ def test_fast_and_exact_paths_agree():
     th = rng.uniform(0, np.pi / 4, 4000)
     F = rng.gamma(2.0, 0.5, th.size)
     w = rng.uniform(0.5, 1.5, th.size)
-    grid = GridSpec(x_max=8.0, n_x=320, n_theta=64)
+    grid = GridSpec(x_max=8.0, n_x=320, n_theta=64, boundary="reflect")  # sklearn reflects
     sym = Symmetry("quarter-mirror")
     fast = estimate_density(F, th, w, sym, grid=grid)
     exact = estimate_density(F, th, w, sym, grid=grid, path="exact")

@@ -1,0 +1,124 @@
+"""The command line and solution files: contracts other tools rely on."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from edwards_full import Scene, SolverConfig, solve
+from edwards_full.cli import main
+from edwards_full.io import REQUIRED_ATTRS, REQUIRED_VARS, NotASolutionError, density_from_dataset, read
+
+
+def run_cli(args, capsys):
+    code = main(args)
+    err = capsys.readouterr().err
+    return code, err
+
+
+@pytest.mark.parametrize("args, match", [
+    (["solve", "--method", "msa-3", "--out", "x.nc"], "method"),
+    (["solve", "--grains", "0", "--out", "x.nc"], "number of grains"),
+    (["solve", "--grains", "-3", "--out", "x.nc"], "number of grains"),
+    (["solve", "--out", "/nonexistent/dir/x.nc"], "does not exist"),
+    (["solve", "--method", "full", "--protocol", "paper", "--out", "x.nc"], "exact"),
+    (["solve", "--k", "0", "--out", "x.nc"], "k must be"),
+])
+def test_bad_arguments_exit_with_one_line(args, match, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, err = run_cli(args, capsys)
+    assert code == 2
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1 and match in lines[0], err
+    assert not (tmp_path / "x.nc").exists()
+
+
+def test_bad_scene_file_is_named(capsys, tmp_path):
+    bad = tmp_path / "scene.json"
+    bad.write_text(json.dumps({"fabric": {"exclusion": 2.0}}))
+    code, err = run_cli(["solve", "--scene", str(bad), "--out", str(tmp_path / "x.nc")], capsys)
+    assert code == 2 and "impossible fabric" in err and len(err.strip().splitlines()) == 1
+
+
+def test_scene_default_round_trips(capsys):
+    assert main(["scene", "--default"]) == 0
+    out = capsys.readouterr().out
+    assert Scene.from_json(out) == Scene()
+
+
+def test_solve_writes_a_solution_with_every_required_name(tmp_path, capsys):
+    out = tmp_path / "sol.nc"
+    figs = tmp_path / "figs"
+    code = main(["solve", "--method", "msa-1", "--grains", "3000", "--seed", "5", "--out", str(out),
+                 "--figures", str(figs)])
+    assert code == 0
+    err = capsys.readouterr().err
+    assert "iter" in err  # the progress display
+    ds = read(out)
+    for name in REQUIRED_VARS:
+        assert name in ds.variables
+        assert "long_name" in ds[name].attrs and "units" in ds[name].attrs
+    for name in REQUIRED_ATTRS:
+        assert name in ds.attrs
+    for name in ("Conventions", "title", "history", "source"):
+        assert name in ds.attrs
+    assert ds.attrs["method"] == "msa-1" and ds.attrs["seed"] == 5 and ds.attrs["n_grains"] == 3000
+    assert Scene.from_json(ds.attrs["scene"]) == Scene()
+    assert np.trapezoid(ds.P_f.values, ds.f.values) == pytest.approx(1.0, abs=0.02)
+    assert len(list(figs.glob("*.png"))) == 8
+
+
+def test_read_refuses_what_is_not_a_solution(tmp_path):
+    text = tmp_path / "notes.nc"
+    text.write_text("hello")
+    with pytest.raises(NotASolutionError, match="not a NetCDF"):
+        read(text)
+    other = tmp_path / "other.nc"
+    xr.Dataset({"temperature": ("x", np.arange(3.0))}).to_netcdf(other)
+    with pytest.raises(NotASolutionError, match="missing variable f, variable P_f"):
+        read(other)
+    with pytest.raises(NotASolutionError, match="no such file"):
+        read(tmp_path / "absent.nc")
+    code = main(["solve", "--start", str(other), "--grains", "100", "--out", str(tmp_path / "x.nc")])
+    assert code == 2
+
+
+def test_density_round_trips_through_the_file(tmp_path):
+    sol = solve(Scene(), SolverConfig(method="full", n_grains=3000, k=4, max_iter=8), seed=2)
+    path = sol.to_netcdf(tmp_path / "full.nc")
+    dens = density_from_dataset(read(path))
+    mine = sol.result.state.density
+    F = np.linspace(0.0, 3.0, 50)
+    th = np.full_like(F, 0.3)
+    assert np.allclose(dens.log_pdf(F, th), mine.log_pdf(F, th), atol=1e-6)
+
+
+def test_checkpoint_resume_reproduces_the_run(tmp_path):
+    """Five iterations, checkpoint, resume for five more: the same as ten in one go, bit for bit."""
+    import warnings
+
+    from edwards_full import NonConvergenceWarning
+
+    ck = tmp_path / "ck.nc"
+    base = dict(method="full", n_grains=2000, k=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NonConvergenceWarning)
+        solve(Scene(), SolverConfig(**base, max_iter=5, min_iter=5), seed=3, checkpoint=ck, checkpoint_every=5)
+        resumed = solve(Scene(), SolverConfig(**base, max_iter=5, min_iter=5), seed=3, resume=ck)
+        straight = solve(Scene(), SolverConfig(**base, max_iter=10, min_iter=10), seed=3)
+    rb, rc = resumed.result.history["residual"], straight.result.history["residual"]
+    assert len(rb) >= 10
+    # the resumed driver has no previous law for its first residual; from then on they agree exactly
+    assert rb[6:10] == rc[6:10]
+    with pytest.raises(ValueError, match="another scene"):
+        solve(Scene(), SolverConfig(**{**base, "k": 8}), seed=3, resume=ck)
+
+
+def test_python_m_entry_point():
+    r = subprocess.run([sys.executable, "-m", "edwards_full", "scene", "--default"], capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0 and Scene.from_json(r.stdout) == Scene()
