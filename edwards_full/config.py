@@ -31,7 +31,9 @@ class SolverConfig:
     n_grains : int
         Grains in the population (>= 1).
     k : int
-        Candidate loads per grain per iteration (full solver).
+        Candidate loads per grain per iteration (full solver); 16 by default: with the
+        jackknife weights the fixed point moves by about 0.01 in P_f(0) from k = 16 to 32
+        (README, "bias in k").
     proposal : {"ray-gamma", "gamma", "light-tail"}
         Proposal of the candidates' t (s is stratified uniform on the grain's
         stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
@@ -78,7 +80,7 @@ class SolverConfig:
 
     method: str = "full"
     n_grains: int = 100_000
-    k: int = 8
+    k: int = 16
     proposal: str = "ray-gamma"
     tail_safety: float = 0.6
     weights: str = "jackknife"

@@ -1,0 +1,52 @@
+"""Wall time to convergence of the MSTE and the full solver on the paper's scene (one run, one machine).
+
+    python -m studies.benchmark --grains 250000 --seed 1
+
+Reports, for each method: seconds from the call of ``solve`` to the iteration
+where convergence was declared, seconds per iteration, and the final
+residual and noise floor; and the full / msa-1 ratio measured in this run.
+Speed is measured here, never asserted in tests.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+
+from edwards_full import Scene, SolverConfig, solve
+
+
+def bench(method: str, n: int, seed: int, **kw) -> dict:
+    t0 = time.perf_counter()
+    sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
+    total = time.perf_counter() - t0
+    h = sol.result.history
+    it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
+    wall = np.asarray(h["wall_time"])
+    per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
+    return {"method": method, "n_grains": n, **kw, "converged": sol.converged, "iterations": int(it + 1),
+            "seconds_to_convergence": float(wall[it]), "seconds_per_iteration": per_it,
+            "seconds_total_with_pooling": total, "final_residual": float(h["residual"][it]),
+            "noise_floor": float(h["noise_floor"][it])}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grains", type=int, default=250_000)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--k", type=int, default=16)
+    args = ap.parse_args(argv)
+    rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
+            bench("full", args.grains, args.seed, k=args.k)]
+    for r in rows:
+        print(json.dumps(r))
+    ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
+    print(json.dumps({"full_over_msa1_time_ratio": ratio}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
