@@ -12,7 +12,7 @@ __all__ = ["SolverConfig", "ConfigError", "METHODS", "START_LAWS", "PROPOSALS"]
 
 METHODS = ("full", "msa-1", "msa-2")
 START_LAWS = ("exponential", "uniform", "half-normal")
-PROPOSALS = ("ray-gamma", "gamma", "light-tail")
+PROPOSALS = ("ray-gamma", "mixture", "gamma", "light-tail")
 
 
 class ConfigError(ValueError):
@@ -34,11 +34,13 @@ class SolverConfig:
         Candidate loads per grain per iteration (full solver); 16 by default: with the
         jackknife weights the fixed point moves by about 0.01 in P_f(0) from k = 16 to 32
         (README, "bias in k").
-    proposal : {"ray-gamma", "gamma", "light-tail"}
+    proposal : {"ray-gamma", "mixture", "gamma", "light-tail"}
         Proposal of the candidates' t (s is stratified uniform on the grain's
         stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
         rate set from the current force tail times ``tail_safety`` (< 1 gives
-        a heavier tail than the target); ``gamma``: one Gamma law in t fitted
+        a heavier tail than the target); ``mixture``: the ray load
+        u = t sum g from a Gamma law fitted to the last iteration's weighted u,
+        mixed (15 %) with the ``ray-gamma`` law as a defensive heavy tail; ``gamma``: one Gamma law in t fitted
         to the last iteration's loads, widened by ``tail_safety``;
         ``light-tail``: a deliberately too-light tail (for the diagnostics).
     tail_safety : float
@@ -81,7 +83,7 @@ class SolverConfig:
     method: str = "full"
     n_grains: int = 100_000
     k: int = 16
-    proposal: str = "ray-gamma"
+    proposal: str = "mixture"
     tail_safety: float = 0.6
     weights: str = "jackknife"
     pool_factor: int = 4

@@ -62,12 +62,17 @@ class FullState:
         Lagrange multipliers (zeros under flat rescaling).
     t_mean, t_var : float
         Weighted mean and variance of t at the last iteration (for the ``gamma`` proposal).
+    u_mean, u_var : float
+        Weighted mean and variance of the ray load u = t sum_beta g_beta = sum_beta F_beta
+        at the last iteration (for the ``mixture`` proposal; NaN before the first).
     """
 
     density: DensityEstimate
     lam: np.ndarray
     t_mean: float
     t_var: float
+    u_mean: float = float("nan")
+    u_var: float = float("nan")
 
 
 class FullSolver:
@@ -150,7 +155,9 @@ class FullSolver:
     def _propose_t(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
         """Draw t per candidate; returns t and log q(t | s), shapes like G."""
         cfg = self.config
-        if cfg.proposal in ("ray-gamma", "light-tail"):
+        if cfg.proposal == "mixture" and np.isfinite(state.u_mean) and state.u_var > 0:
+            return self._propose_mixture(state, G, rng)
+        if cfg.proposal in ("ray-gamma", "light-tail", "mixture"):
             kappa = state.density.tail_slope / state.density.scale  # tail rate of P(F), per force unit
             factor = 2.0 if cfg.proposal == "light-tail" else cfg.tail_safety
             rate = factor * 0.5 * kappa * G
@@ -161,6 +168,32 @@ class FullSolver:
         t = rng.gamma(shape, 1.0, size=G.shape) / rate
         logq = shape * np.log(rate) + (shape - 1.0) * np.log(t) - rate * t - special.gammaln(shape)
         return t, logq
+
+    mixture_defensive = 0.15  # weight of the heavy-tailed component
+
+    def _propose_mixture(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
+        """u = t G from a Gamma law fitted to the last iteration's weighted u, mixed with a heavy tail.
+
+        In the exponential tail of P every ray's target decays like exp(-kappa u / 2)
+        whatever its force ratios, so one law in u suits all rays.  The fitted
+        component follows the body (shape about 4, against Gamma(2) of ``ray-gamma``);
+        the defensive Gamma(2, tail_safety kappa / 2) keeps the mixture's tail heavier
+        than the target's, so the weights stay bounded.
+        """
+        kappa = state.density.tail_slope / state.density.scale
+        a1 = state.u_mean ** 2 / state.u_var
+        b1 = a1 / state.u_mean
+        a2, b2 = 2.0, self.config.tail_safety * 0.5 * kappa
+        eps = self.mixture_defensive
+        heavy = rng.random(G.shape) < eps
+        u = np.where(heavy, rng.gamma(a2, 1.0, G.shape) / b2, rng.gamma(a1, 1.0, G.shape) / b1)
+
+        def log_gamma(x, a, b):
+            return a * np.log(b) + (a - 1.0) * np.log(x) - b * x - special.gammaln(a)
+
+        logq_u = np.logaddexp(np.log1p(-eps) + log_gamma(u, a1, b1), np.log(eps) + log_gamma(u, a2, b2))
+        t = u / G
+        return t, logq_u + np.log(G)  # q(t) = q_u(t G) G
 
     # -- one iteration -----------------------------------------------------------------
     chunk = 32_768  # grains per chunk: temporaries of (chunk, k, 4) stay small and in cache
@@ -238,8 +271,11 @@ class FullSolver:
             new_dens = _mix(dens, new_dens, cfg.damping)
         tm = float(np.sum(W * t) / n)
         tv = float(np.sum(W * (t - tm) ** 2) / n)
+        u = t * G
+        um = float(np.sum(W * u) / n)
+        uv = float(np.sum(W * (u - um) ** 2) / n)
         sample = GrainSample(st, s, t, W)
-        return FullState(new_dens, lam, tm, tv), sample, diag
+        return FullState(new_dens, lam, tm, tv, um, uv), sample, diag
 
     @staticmethod
     def normalise(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

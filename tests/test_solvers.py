@@ -224,3 +224,19 @@ def test_jackknife_removes_the_ratio_bias():
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ConfigError, match=match):
         SolverConfig(**kw)
+
+
+def test_ctrl_c_keeps_what_was_computed(tmp_path):
+    """An interrupt inside the iteration returns the result so far, marked converged = 0, and it writes."""
+    def interrupt(it, hist):
+        if it == 3:
+            raise KeyboardInterrupt
+
+    sol = solve(Scene(), SolverConfig(method="msa-1", n_grains=2000), seed=1, progress=interrupt)
+    assert sol.result.status == "interrupted" and not sol.converged
+    assert len(sol.result.history["residual"]) == 4
+    path = sol.to_netcdf(tmp_path / "partial.nc")
+    from edwards_full.io import read
+
+    ds = read(path)
+    assert ds.attrs["converged"] == 0 and ds.attrs["status"] == "interrupted"
