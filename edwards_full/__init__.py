@@ -12,7 +12,8 @@ __version__ = "0.1.0"
 from .config import ConfigError, SolverConfig  # noqa: E402
 from .scene import Fabric, Scene, SceneError, Stress, Symmetry  # noqa: E402
 from .api import Solution, solve  # noqa: E402
-from .fixedpoint import NonConvergenceWarning, SolverFailure  # noqa: E402
+from .fixedpoint import NonConvergenceWarning, SmallPopulationWarning, SolverFailure, StressTargetWarning  # noqa: E402,E501
 
 __all__ = ["Scene", "Fabric", "Stress", "Symmetry", "SolverConfig", "solve", "Solution",
-           "SceneError", "ConfigError", "NonConvergenceWarning", "SolverFailure", "__version__"]
+           "SceneError", "ConfigError", "NonConvergenceWarning", "SolverFailure", "StressTargetWarning",
+           "SmallPopulationWarning", "__version__"]

@@ -166,7 +166,41 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
     except SolverFailure as err:  # keep what was computed: the caller may still write it
         err.solution = Solution(scene, config, int(seed), solver, err.partial) if err.partial else None
         raise
+    _check_result(result, scene, solver)
     return Solution(scene, config, int(seed), solver, result)
+
+
+NOISE_FLOOR_LIMIT = 0.05  # L1 of P_f; above it the law is not resolved (about 1 500 grains on the paper's scene)
+
+
+def _check_result(result: DriverResult, scene: Scene, solver) -> None:
+    """Failure modes that a converged-looking run can hide: say so loudly, keep the result."""
+    import warnings
+
+    from .fixedpoint import SmallPopulationWarning, StressTargetWarning
+
+    s = result.pooled
+    if s is None or result.status in ("failed",):
+        return
+    mx = float(np.sum(s.weight * s.w_x) / s.n)
+    my = float(np.sum(s.weight * s.w_y) / s.n)
+    tx, ty = scene.stress.w_x, scene.stress.w_y
+    off_ratio = abs((mx / my) / (tx / ty) - 1.0)
+    off_scale = abs((mx + my) / (tx + ty) - 1.0)
+    if off_ratio > 0.01 or off_scale > 0.01:
+        msg = (f"the loads miss the scene's stress: <w_x>/<w_y> = {mx / my:.4f} against {tx / ty:.4f}, "
+               f"<t> = {mx + my:.4f} against {tx + ty:.4f} (stress control {solver.control!r}, last lambda "
+               f"{result.history['lambda_x'][-1]:.3g}, {result.history['lambda_y'][-1]:.3g}); the anisotropy "
+               "is beyond what the grains' stable intervals and the candidates reach")
+        warnings.warn(StressTargetWarning(msg), stacklevel=3)
+        result.converged = False
+        result.status = "stress-target-missed"
+        result.message = msg
+    floor = result.history["noise_floor"][-1]
+    if floor > NOISE_FLOOR_LIMIT:
+        warnings.warn(SmallPopulationWarning(
+            f"Monte Carlo noise floor of P_f is {floor:.3f} (L1) with {solver.config.n_grains} grains: "
+            f"above {NOISE_FLOOR_LIMIT}, the law is not resolved; use more grains"), stacklevel=3)
 
 
 # -- checkpoints ------------------------------------------------------------------------

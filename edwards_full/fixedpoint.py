@@ -29,7 +29,8 @@ import numpy as np
 
 from .population import GrainSample
 
-__all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure",
+__all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure", "StressTargetWarning",
+           "SmallPopulationWarning",
            "residual_grid", "pf_histogram"]
 
 RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)"
@@ -37,6 +38,14 @@ RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8]
 
 class NonConvergenceWarning(RuntimeWarning):
     """The fixed point was not reached within max_iter (the result is kept, marked converged = 0)."""
+
+
+class StressTargetWarning(RuntimeWarning):
+    """The converged loads miss the scene's target mean loads (the result is marked converged = 0)."""
+
+
+class SmallPopulationWarning(RuntimeWarning):
+    """The Monte Carlo noise floor of P_f is large: too few grains for a resolved law."""
 
 
 class SolverFailure(RuntimeError):

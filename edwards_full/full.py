@@ -39,11 +39,20 @@ from .start import draw_start_forces
 from .statics import GrainStatics
 from .stress import solve_tilt
 
-__all__ = ["FullSolver", "FullState", "ProposalTailWarning", "WeightDegeneracyWarning"]
+__all__ = ["FullSolver", "FullState", "ProposalTailWarning", "WeightDegeneracyWarning", "OversmoothingWarning",
+           "KBiasWarning"]
 
 
 class ProposalTailWarning(RuntimeWarning):
     """The proposal's tail in t is lighter than the target's: weights of unbounded variance."""
+
+
+class OversmoothingWarning(RuntimeWarning):
+    """The force bandwidth is a sizeable fraction of the mean force: P(F) is smoothed out of shape."""
+
+
+class KBiasWarning(RuntimeWarning):
+    """Few candidates per grain: the ratio bias of self-normalised weights shifts the fixed point."""
 
 
 class WeightDegeneracyWarning(RuntimeWarning):
@@ -89,6 +98,9 @@ class FullSolver:
 
     #: exponent of P in the structure factor: the square root of Eq. (transport)
     upsilon_power = 0.5
+    #: force bandwidth (units of <F>) above which the estimate is flagged as oversmoothed
+    max_bandwidth = 0.25
+    _last_bandwidth = None
 
     def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
                  rng: np.random.Generator | None = None) -> None:
@@ -96,6 +108,13 @@ class FullSolver:
             raise SceneError(f"k = {config.k}: with one candidate per grain the self-normalised weight is "
                              "identically 1, so the structure factor drops out and the result is the "
                              "proposal itself; use k >= 2 (default 8)")
+        if config.k < 8:
+            import warnings
+
+            warnings.warn(KBiasWarning(
+                f"k = {config.k} candidates per grain: the self-normalised weights' ratio bias moves the fixed "
+                "point (measured on the paper's scene: P_f(0) off by 0.03 at k = 4, 0.01 at k = 16); "
+                "use k >= 16"), stacklevel=3)
         if scene.protocol != "exact":
             raise SceneError("the full solver keeps every grain's angles from the scene's fabric: "
                              "use the exact protocol (the paper protocol applies to the MSTE)")
@@ -108,11 +127,13 @@ class FullSolver:
             sym = Symmetry(config.model)
         self.symmetry = sym
         control = config.stress_control
-        if control == "auto":
-            control = "rescale" if scene.stress.isotropic else "tilt"
+        if control == "auto":  # the flat rescale keeps only <t>: enough only when x and y are equivalent
+            control = "rescale" if sym.level in ("isotropic", "quarter-mirror") else "tilt"
         if control == "rescale" and not scene.stress.isotropic:
             raise ValueError("flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'")
         self.control = control
+        # x and y not equivalent: the ratio by a 1-D tilt, the scale by a flat rescale (see step)
+        self.hybrid = control == "tilt" and sym.level not in ("isotropic", "quarter-mirror")
         self.target = np.array([scene.stress.w_x, scene.stress.w_y])
         ok = statics.stable
         if not ok.all():
@@ -227,7 +248,7 @@ class FullSolver:
         w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
         lam = state.lam
         if self.control == "tilt":
-            if self.scene.stress.isotropic:
+            if not self.hybrid:
                 lam = self._solve_lambda(lam, logw, w_x, w_y)
             else:
                 # the ratio by a tilt along w_x - w_y, the scale by a flat rescale below: a 2-D tilt
@@ -243,8 +264,9 @@ class FullSolver:
         if cfg.weights == "jackknife":
             W = jackknife_weights(W)
             diag["negative_weight_fraction"] = float(np.mean(W < 0))
+        self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
-        if self.control == "rescale" or not self.scene.stress.isotropic:
+        if self.control == "rescale" or self.hybrid:
             growth = float(np.sum(W * t) / n / self.target.sum())
             t /= growth
             diag["growth"] = growth
@@ -292,6 +314,12 @@ class FullSolver:
                 f"loads (slope {diag['tail_log_weight_slope']:.3f} > 0); the weights have unbounded variance "
                 f"and the tail of P_f would come out too steep (proposal {self.config.proposal!r}, "
                 f"tail_safety {self.config.tail_safety}); use a heavier proposal"), stacklevel=3)
+        h = self._last_bandwidth
+        if h is not None and h > self.max_bandwidth and not getattr(self, "_warned_bw", False):
+            self._warned_bw = True
+            warnings.warn(OversmoothingWarning(
+                f"force bandwidth {h:.3f} <F> exceeds {self.max_bandwidth} <F>: P(F) is smoothed out of shape "
+                f"(P(0) up, tail flattened); bandwidth factor {self.config.bandwidth_factor}"), stacklevel=3)
         if diag["ess"] < 0.1 and not getattr(self, "_warned_ess", False):
             self._warned_ess = True
             warnings.warn(WeightDegeneracyWarning(

@@ -80,8 +80,8 @@ class MSASolver:
                 f"(symmetry {self.symmetry.level!r}) lacks them. Use --method full.")
         self.shared_contact = config.method == "msa-2"
         control = config.stress_control
-        if control == "auto":
-            control = "rescale" if scene.stress.isotropic else "tilt"
+        if control == "auto":  # the flat rescale keeps only <t>: enough only when x and y are equivalent
+            control = "rescale" if self.symmetry.level in ("isotropic", "quarter-mirror") else "tilt"
         if control == "rescale" and not scene.stress.isotropic:
             raise ValueError("flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'")
         self.control = control

@@ -47,7 +47,7 @@ Dimensions: ``solution`` (method of each solution, e.g. "msa-1", "full"),
 ``s`` (0, 0.6), ``t`` (the 19 values 1/10 .. 1/2, 1, 2 .. 10; entries of
 s = 0.6 at t = 9, 10 are NaN, not computed: ``t_computed``), ``ratio_bin``
 (log-spaced Upsilon/Upsilon_bar bins, 1e-3 .. 1e2, 40 per decade; edges in
-``ratio_edge``), ``log10_upsilon_bin`` (log10 Upsilon bins, -40 .. 5, 20 per
+``ratio_edge``), ``log10_upsilon_bin`` (log10 Upsilon bins, -30 .. 5, 100 per
 decade; edges in ``log10_upsilon_edge``), ``quantile`` (0, 0.01, 0.25, 0.5,
 0.75, 0.99, 1).  Variables: ``pdf_ratio`` (dP/dr, r = Upsilon/Upsilon_bar),
 ``pdf_log10_ratio`` (dP/dlog10 r), ``pdf_log10_upsilon`` (dP/dlog10 Upsilon),
@@ -55,7 +55,11 @@ decade; edges in ``log10_upsilon_edge``), ``quantile`` (0, 0.01, 0.25, 0.5,
 standard error from 10 blocks of draws, NaN for min and max), ``shape_quantile``,
 ``frac_within_2`` / ``frac_within_3`` (fraction of draws with
 1/2 <= r <= 2, 1/3 <= r <= 3), ``mode_ratio`` (peak of dP/dlog10 r),
-``frac_outside_ratio_grid``, ``n_draws`` / ``n_fabric_tried`` /
+``frac_outside_ratio_grid``, ``frac_contacts_in_tail`` (fraction of the draws'
+contact forces beyond the law's tail start, where P(F | theta) is its exponential
+continuation; with ``x_tail_force``, ``tail_slope`` per solution),
+``overlap_next_t`` (overlap coefficient of P(log10 Upsilon | s, t) with that of the
+next larger t: how distinct neighbouring t are), ``n_draws`` / ``n_fabric_tried`` /
 ``stable_fraction`` per s, and per solution its ``solution_converged``,
 ``solution_n_grains``, ``solution_seed``.  Attrs: seed, wall times, scene.
 """
@@ -74,6 +78,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 import xarray as xr
+from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -96,7 +101,7 @@ S_VALUES = tuple(T_VALUES)
 T_ALL = T_VALUES[0.0]
 QUANTILES = (0.0, 0.01, 0.25, 0.5, 0.75, 0.99, 1.0)
 RATIO_EDGES = np.logspace(-3.0, 2.0, 5 * 40 + 1)
-LOG10_UPS_EDGES = np.linspace(-40.0, 5.0, 45 * 20 + 1)
+LOG10_UPS_EDGES = np.linspace(-30.0, 5.0, 35 * 100 + 1)
 N_BLOCKS = 10
 
 
@@ -271,8 +276,13 @@ def upsilon_draws(dens: DensityEstimate, scene: Scene, s: float, t_values: Seque
 
 
 # -- summaries ----------------------------------------------------------------------------
-def summarize(ud: UpsilonDraws) -> dict[str, np.ndarray]:
-    """Histograms and quantiles of one solution's Upsilon at one s (arrays over ud.t)."""
+def summarize(ud: UpsilonDraws, dens: DensityEstimate | None = None, mean_t: float = 1.0) -> dict[str, np.ndarray]:
+    """Histograms and quantiles of one solution's Upsilon at one s (arrays over ud.t).
+
+    With ``dens``, also the fraction of the draws' contact forces that lie beyond the start of the
+    law's exponential tail continuation (``dens.x_tail``): where it is large, Upsilon probes the
+    extrapolated tail rather than the sampled law.
+    """
     n_t, n = ud.log_upsilon.shape
     log_r = ud.log_upsilon - ud.log_upsilon_bar[:, None]
     r = np.exp(log_r)
@@ -287,8 +297,12 @@ def summarize(ud: UpsilonDraws) -> dict[str, np.ndarray]:
         "frac_within_3": np.mean((r >= 1 / 3) & (r <= 3.0), axis=1),
         "frac_outside_ratio_grid": np.mean((r < RATIO_EDGES[0]) | (r > RATIO_EDGES[-1]), axis=1),
         "mode_ratio": np.empty(n_t), "upsilon_bar": ud.upsilon_bar, "log_upsilon_bar": ud.log_upsilon_bar,
-        "shape_quantile": np.full((n_t, q.size), np.nan),
+        "shape_quantile": np.full((n_t, q.size), np.nan), "frac_contacts_in_tail": np.full(n_t, np.nan),
     }
+    if dens is not None:
+        st = ud.draws.statics
+        g = st.ray(np.full(st.n, ud.s))  # forces per unit t
+        out["frac_contacts_in_tail"] = np.array([np.mean(g * (t * mean_t) > dens.x_tail * dens.scale) for t in ud.t])
     log10_u = ud.log_upsilon / math.log(10.0)
     for i in range(n_t):
         h, _ = np.histogram(r[i], bins=RATIO_EDGES)
@@ -362,7 +376,7 @@ def run_study(solutions: Mapping[str, xr.Dataset], n_draws: int, seed: int = 0,
               "pdf_log10_upsilon": blank(LOG10_UPS_EDGES.size - 1), "ratio_quantile": blank(nq),
               "ratio_quantile_err": blank(nq), "shape_quantile": blank(nq), "frac_within_2": blank(),
               "frac_within_3": blank(), "frac_outside_ratio_grid": blank(), "mode_ratio": blank(),
-              "upsilon_bar": blank(), "log_upsilon_bar": blank()}
+              "upsilon_bar": blank(), "log_upsilon_bar": blank(), "frac_contacts_in_tail": blank()}
     n_kept, n_tried = np.zeros(ns, np.int64), np.zeros(ns, np.int64)
     computed = np.zeros((ns, nt), bool)
     t0 = time.perf_counter()
@@ -372,10 +386,20 @@ def run_study(solutions: Mapping[str, xr.Dataset], n_draws: int, seed: int = 0,
         ti = np.searchsorted(t_all, np.asarray(t_values[s], float))
         computed[j, ti] = True
         for i, lab in enumerate(labels):
-            summ = summarize(upsilon_draws(dens[lab], scene, s, t_values[s], draws=draws))
+            summ = summarize(upsilon_draws(dens[lab], scene, s, t_values[s], draws=draws), dens[lab],
+                             scene.stress.mean_t)
             for name, val in summ.items():
                 arrays[name][i, j, ti] = val
     t_draws = time.perf_counter() - t0
+    # overlap coefficient of P(log10 Upsilon | s, t) with the next larger computed t (1 = identical,
+    # 0 = disjoint): how distinctly separate the distributions of neighbouring t are
+    overlap = blank()
+    dlu = np.diff(LOG10_UPS_EDGES)
+    for j in range(ns):
+        ti = np.nonzero(computed[j])[0]
+        for a, b in zip(ti[:-1], ti[1:]):
+            overlap[:, j, a] = np.minimum(arrays["pdf_log10_upsilon"][:, j, a],
+                                          arrays["pdf_log10_upsilon"][:, j, b]) @ dlu
 
     qdim = ("solution", "s", "t", "quantile")
     base = ("solution", "s", "t")
@@ -401,6 +425,15 @@ def run_study(solutions: Mapping[str, xr.Dataset], n_draws: int, seed: int = 0,
         "frac_outside_ratio_grid": _var(base, arrays["frac_outside_ratio_grid"],
                                         "fraction of draws with Upsilon/Upsilon_bar outside the ratio grid"),
         "mode_ratio": _var(base, arrays["mode_ratio"], "peak of the PDF of log10(Upsilon/Upsilon_bar) (bin centre)"),
+        "frac_contacts_in_tail": _var(base, arrays["frac_contacts_in_tail"],
+                                      "fraction of the draws' contact forces beyond the law's tail start x_tail "
+                                      "(there P(F | theta) is the exponential continuation)"),
+        "x_tail_force": _var(("solution",), [d.x_tail * d.scale for d in dens.values()],
+                             "force where the law's exponential tail continuation starts", "force"),
+        "tail_slope": _var(("solution",), [d.tail_slope / d.scale for d in dens.values()],
+                           "decay rate of the law's tail continuation", "force-1"),
+        "overlap_next_t": _var(base, overlap, "overlap coefficient of the PDFs of log10 Upsilon at t and at the "
+                               "next larger t of the list (integral of their minimum; NaN for the largest t)"),
         "n_draws": _var(("s",), n_kept, "fabric configurations stable at s used (same for every t and solution)"),
         "n_fabric_tried": _var(("s",), n_tried, "fabric configurations drawn to obtain n_draws stable ones"),
         "stable_fraction": _var(("s",), n_kept / n_tried, "fraction of fabric draws stable at s (Psi_bar(s))"),
@@ -504,6 +537,7 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
                     col = cmap(k / max(len(group) - 1, 1) * 0.9)
                     ax.plot(10.0 ** lu, p, "--" if k % 2 == 0 else "-", color=col, lw=1.1, label=_tlabel(t))
                 ax.set_xscale("log")
+                ax.xaxis.set_minor_formatter(ticker.NullFormatter())
                 if np.isfinite(lo):
                     ax.set_xlim(10.0 ** (lo - 0.2), 10.0 ** (hi + 0.2))
                 ax.set_xlabel(r"$\Upsilon(s,t,\theta)$  (force$^{-2}$)")
@@ -527,7 +561,7 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             for x in (1 / 3, 1.0, 3.0):
                 ax.axvline(x, color="0.6", lw=0.7, ls=":")
             ax.set_xscale("log")
-            ax.set_xlim(1e-2, 1e1)
+            ax.set_xlim(1e-3, 3e1)
             ax.set_xlabel(r"$\Upsilon/\overline{\Upsilon}$")
             ax.set_ylabel(r"PDF of $\log_{10}(\Upsilon/\overline{\Upsilon})$")
             ax.set_title(f"{lab}: s = {s:g}", fontsize=9)
@@ -634,7 +668,7 @@ def main(argv=None) -> int:
 
 def _report(ds: xr.Dataset) -> str:
     q = list(ds["quantile"].values)
-    lines = ["solution    s     t   Ups_bar    min/bar  1%/bar  50%/bar  99%/bar  max/bar  in[1/2,2]"]
+    lines = ["solution    s     t   Ups_bar    min/bar  1%/bar  50%/bar  99%/bar  max/bar  in[1/2,2]  tail"]
     for i, lab in enumerate(ds.solution.values):
         for j, s in enumerate(ds.s.values):
             for k, t in enumerate(ds.t.values):
@@ -643,7 +677,8 @@ def _report(ds: xr.Dataset) -> str:
                 rq = ds.ratio_quantile.values[i, j, k]
                 lines.append(f"{lab:8s} {s:4.1f} {t:6.3f} {ds.upsilon_bar.values[i, j, k]:9.3e} "
                              f"{rq[q.index(0.0)]:8.3f} {rq[q.index(0.01)]:7.3f} {rq[q.index(0.5)]:8.3f} "
-                             f"{rq[q.index(0.99)]:8.3f} {rq[q.index(1.0)]:8.3f} {ds.frac_within_2.values[i, j, k]:9.3f}")
+                             f"{rq[q.index(0.99)]:8.3f} {rq[q.index(1.0)]:8.3f} {ds.frac_within_2.values[i, j, k]:9.3f} "
+                             f"{ds.frac_contacts_in_tail.values[i, j, k]:5.3f}")
     return "\n".join(lines)
 
 

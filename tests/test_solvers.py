@@ -240,3 +240,43 @@ def test_ctrl_c_keeps_what_was_computed(tmp_path):
 
     ds = read(path)
     assert ds.attrs["converged"] == 0 and ds.attrs["status"] == "interrupted"
+
+
+# -- failure modes found by studies/stability.py, each pinned at a fixed seed ------------------
+def test_unreachable_stress_anisotropy_is_flagged():
+    """<w_x>/<w_y> = 3 on quartered isotropy: the full solver's loads miss it; the result says so."""
+    from edwards_full import StressTargetWarning
+
+    scene = Scene(stress=Stress(0.75, 0.25))
+    with pytest.warns(StressTargetWarning, match="miss the scene's stress"):
+        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=20), seed=1)
+    assert not sol.converged and sol.dataset.attrs["converged"] == 0
+    assert sol.result.status == "stress-target-missed"
+
+
+def test_anisotropic_fabric_keeps_isotropic_stress():
+    """epsilon = 0.6 along x: a flat rescale alone would give <w_x>/<w_y> = 1.19; auto control tilts."""
+    from edwards_full import Fabric
+
+    scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.6))
+    for method in ("msa-1", "full"):
+        sol = solve(scene, SolverConfig(method=method, n_grains=5000, max_iter=40), seed=1)
+        s = sol.sample
+        assert sol.solver.control == "tilt"
+        assert np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y) == pytest.approx(1.0, rel=0.01)
+
+
+def test_too_few_grains_warns():
+    from edwards_full import SmallPopulationWarning
+
+    with pytest.warns(SmallPopulationWarning, match="noise floor"):
+        solve(Scene(), SolverConfig(method="msa-1", n_grains=50), seed=1)
+
+
+def test_oversmoothing_and_small_k_warn():
+    from edwards_full.full import KBiasWarning, OversmoothingWarning
+
+    with pytest.warns(OversmoothingWarning, match="smoothed out of shape"):
+        solve(Scene(), SolverConfig(method="full", n_grains=3000, bandwidth_factor=10.0, max_iter=8), seed=1)
+    with pytest.warns(KBiasWarning, match="ratio bias"):
+        solve(Scene(), SolverConfig(method="full", n_grains=2000, k=2, max_iter=6), seed=1)

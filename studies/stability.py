@@ -1,0 +1,175 @@
+"""Where the methods stop working: sweeps into the failure regimes, and what the solver says there.
+
+    python -m studies.stability --out data/stability.nc --figures data/figures_stability [--quick]
+
+Sweeps (each point one solve, its warnings and errors recorded by class):
+too few grains; too small and too large bandwidths; k = 1; a deliberately
+light-tailed proposal; no damping against damping; stress anisotropy
+<w_x>/<w_y> from 1 to 4; fabric anisotropy epsilon from 0 to 0.8 (quartered,
+phi = 0).  For the anisotropy sweeps both full and msa-1 run at two seeds, so
+the MSA-full distance can be set against the seed-to-seed spread.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
+from edwards_full.fixedpoint import pf_histogram
+
+EDGES = np.linspace(0.0, 8.0, 161)
+
+
+def l1(p, q) -> float:
+    return float(np.sum(np.abs(p - q) * np.diff(EDGES)))
+
+
+def run_point(sweep: str, value: float, scene: Scene, cfg_kw: dict, seed: int = 1) -> tuple[dict, np.ndarray | None]:
+    rec = dict(sweep=sweep, value=float(value), method=cfg_kw.get("method", "full"), seed=seed, converged=0,
+               iterations=np.nan, P_f0=np.nan, tail=np.nan, ess=np.nan, ratio_wx_wy=np.nan, seconds=np.nan,
+               outcome="", message="")
+    pf = None
+    t0 = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            sol = solve(scene, SolverConfig(**cfg_kw), seed=seed)
+            ds, h, s = sol.dataset, sol.result.history, sol.sample
+            pf = pf_histogram(s, EDGES)
+            rec.update(converged=int(sol.converged), iterations=len(h["residual"]), P_f0=float(ds.P_f[0]),
+                       tail=float(ds.fit_tail_decay), ess=float(h["ess"][-1]),
+                       ratio_wx_wy=float(np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)),
+                       outcome=sol.result.status, message=sol.result.message)
+        except Exception as err:  # the failure is the measurement
+            rec.update(outcome=f"error:{type(err).__name__}", message=str(err)[:300])
+    names = sorted({type(w.message).__name__ for w in caught if issubclass(w.category, RuntimeWarning)
+                    or "Warning" in type(w.message).__name__})
+    rec["warnings"] = ",".join(n for n in names if n not in ("RuntimeWarning", "FutureWarning"))
+    rec["seconds"] = time.perf_counter() - t0
+    print(json.dumps(rec), file=sys.stderr, flush=True)
+    return rec, pf
+
+
+def sweeps(quick: bool):
+    n = 5000 if quick else 20_000
+    full = dict(method="full", n_grains=n, k=16)
+    msa = dict(method="msa-1", n_grains=n)
+    base = Scene()
+    pts = []
+    for g in ([50, 300] if quick else [30, 100, 300, 1000]):
+        pts.append(("grains", g, base, {**full, "n_grains": g}))
+        pts.append(("grains", g, base, {**msa, "n_grains": g}))
+    for bw in ([0.05, 10.0] if quick else [0.02, 0.1, 0.3, 1.0, 3.0, 10.0]):
+        pts.append(("bandwidth", bw, base, {**full, "bandwidth_factor": bw}))
+    pts.append(("k", 1, base, {**full, "k": 1}))
+    pts.append(("k", 2, base, {**full, "k": 2}))
+    pts.append(("proposal-light-tail", 1, base, {**full, "proposal": "light-tail"}))
+    pts.append(("proposal-light-tail", 0, base, {**full, "proposal": "ray-gamma"}))
+    for d in ([1.0, 0.5] if quick else [1.0, 0.7, 0.4]):
+        pts.append(("damping", d, base, {**full, "damping": d}))
+    for r in ([1.0, 2.0] if quick else [1.0, 1.25, 1.5, 2.0, 3.0, 4.0]):
+        sc = Scene(stress=Stress(w_x=r / (1 + r), w_y=1 / (1 + r)))
+        for seed in (1, 2):
+            pts.append(("stress_ratio", r, sc, {**full, "stress_control": "auto"}, seed))
+            pts.append(("stress_ratio", r, sc, {**msa}, seed))
+    for eps in ([0.0, 0.6] if quick else [0.0, 0.2, 0.4, 0.6, 0.8]):
+        fab = Fabric() if eps == 0 else Fabric(kind="anisotropic", epsilon=eps)
+        sc = Scene(fabric=fab)
+        for seed in (1, 2):
+            pts.append(("fabric_epsilon", eps, sc, {**full}, seed))
+            pts.append(("fabric_epsilon", eps, sc, {**msa}, seed))
+    return pts
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="data/stability.nc")
+    ap.add_argument("--figures", default="data/figures_stability")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    recs, pfs = [], {}
+    for pt in sweeps(args.quick):
+        sweep, value, scene, kw = pt[:4]
+        seed = pt[4] if len(pt) > 4 else 1
+        rec, pf = run_point(sweep, value, scene, kw, seed)
+        recs.append(rec)
+        pfs[(sweep, value, rec["method"], seed)] = pf
+    # MSA against full, against the seed-to-seed spread, per anisotropy value
+    msa_full = []
+    for sweep in ("stress_ratio", "fabric_epsilon"):
+        for value in sorted({r["value"] for r in recs if r["sweep"] == sweep}):
+            get = lambda m, s: pfs.get((sweep, value, m, s))
+            f1, f2, m1, m2 = get("full", 1), get("full", 2), get("msa-1", 1), get("msa-1", 2)
+            if any(p is None for p in (f1, f2, m1, m2)):
+                continue
+            spread = max(l1(f1, f2), l1(m1, m2))
+            dist = 0.5 * (l1(f1, m1) + l1(f2, m2))
+            msa_full.append(dict(sweep=sweep, value=value, L1_msa_full=dist, L1_seed_spread=spread,
+                                 departs=int(dist > 3 * spread)))
+    keys = [k for k in recs[0] if k not in ("sweep", "method", "outcome", "message", "warnings")]
+    ds = xr.Dataset({k: (("point",), np.array([r[k] for r in recs], float), {"long_name": k, "units": "1"})
+                     for k in keys},
+                    coords={"point": np.arange(len(recs)), "sweep": ("point", [r["sweep"] for r in recs]),
+                            "method": ("point", [r["method"] for r in recs]),
+                            "outcome": ("point", [r["outcome"] for r in recs]),
+                            "warnings": ("point", [r["warnings"] for r in recs]),
+                            "message": ("point", [r["message"] for r in recs])},
+                    attrs={"Conventions": "CF-1.8", "title": "stability sweeps", "source": "studies/stability.py",
+                           "msa_vs_full": json.dumps(msa_full), "wall_seconds": time.perf_counter() - t0})
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    ds.to_netcdf(args.out)
+    figures(ds, msa_full, Path(args.figures))
+    print(json.dumps(msa_full, indent=1))
+    return 0
+
+
+def figures(ds: xr.Dataset, msa_full: list, outdir: Path) -> None:
+    from matplotlib.figure import Figure
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    sweeps_ = list(dict.fromkeys(ds.sweep.values))
+    fig = Figure(figsize=(9, 0.5 + 0.45 * len(sweeps_) * 2))
+    ax = fig.add_subplot()
+    ylabels = []
+    for i, (sw, m) in enumerate([(s, m) for s in sweeps_ for m in ("full", "msa-1")]):
+        sel = (ds.sweep.values == sw) & (ds.method.values == m)
+        if not sel.any():
+            continue
+        ylabels.append((i, f"{sw} ({m})"))
+        for v, conv, out, warn in zip(ds.value.values[sel], ds.converged.values[sel], ds.outcome.values[sel],
+                                      ds.warnings.values[sel]):
+            colour = "tab:green" if conv == 1 and not warn else ("tab:orange" if conv == 1 else "tab:red")
+            marker = "x" if str(out).startswith("error") else "o"
+            ax.scatter([np.log10(v) if v > 0 else -2.5], [len(ylabels) - 1], c=colour, marker=marker, s=60)
+    ax.set_yticks(range(len(ylabels)), [lab for _, lab in ylabels], fontsize=7)
+    ax.set_xlabel("log10(swept value)  (green: converged, orange: converged with a warning, red: failed)")
+    ax.set_title("converged / failed over the swept parameters")
+    fig.tight_layout()
+    fig.savefig(outdir / "stability_map.png", dpi=120)
+
+    fig = Figure(figsize=(10, 4))
+    for j, sw in enumerate(("stress_ratio", "fabric_epsilon")):
+        ax = fig.add_subplot(1, 2, j + 1)
+        for m, style in (("full", "o-"), ("msa-1", "s--")):
+            sel = (ds.sweep.values == sw) & (ds.method.values == m) & (ds.seed.values == 1)
+            order = np.argsort(ds.value.values[sel])
+            ax.plot(ds.value.values[sel][order], ds.P_f0.values[sel][order], style, label=f"{m} P_f(0)")
+            ax.plot(ds.value.values[sel][order], ds["tail"].values[sel][order] / 4, style, alpha=0.5,
+                    label=f"{m} tail decay / 4")
+        ax.set_xlabel("<w_x>/<w_y>" if sw == "stress_ratio" else "fabric epsilon")
+        ax.legend(fontsize=7)
+        ax.set_title(f"P_f against {sw.replace('_', ' ')}")
+    fig.tight_layout()
+    fig.savefig(outdir / "pf_vs_anisotropy.png", dpi=120)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
