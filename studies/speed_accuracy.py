@@ -60,7 +60,7 @@ def errors(s: dict, ref: dict) -> dict:
 
 def sweep_points(quick: bool):
     if quick:
-        grains = [1000, 5000]
+        grains = [1000, 3000]
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 4), ("full", 8)]
         bws = [1.0]
     else:
@@ -85,9 +85,10 @@ def main(argv=None) -> int:
     ap.add_argument("--ref-k", type=int, default=32)
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
-    ref_n = args.ref_grains or (20_000 if args.quick else 250_000)
+    ref_n = args.ref_grains or (10_000 if args.quick else 250_000)
     ref_seeds = list(range(args.ref_seeds or (2 if args.quick else 3)))
-    refs = {m: reference(m, ref_n, ref_seeds, args.ref_k) for m in ("msa-1", "msa-2", "full")}
+    ref_k = 16 if args.quick else args.ref_k
+    refs = {m: reference(m, ref_n, ref_seeds, ref_k) for m in ("msa-1", "msa-2", "full")}
     rows = []
     for method, k, n, path, bw in sweep_points(args.quick):
         cfg = SolverConfig(method=method, n_grains=n, k=max(k, 2), density_path=path, bandwidth_factor=bw,
@@ -114,7 +115,7 @@ def main(argv=None) -> int:
                 "path": ("point", [r["path"] for r in rows])},
         attrs={"Conventions": "CF-1.8", "title": "speed against accuracy", "source": "studies/speed_accuracy.py",
                "reference": json.dumps({m: {k: v for k, v in r.items() if k != "pf"} for m, r in refs.items()}),
-               "reference_grains": ref_n, "reference_seeds": len(ref_seeds), "reference_k": args.ref_k,
+               "reference_grains": ref_n, "reference_seeds": len(ref_seeds), "reference_k": ref_k,
                "wall_seconds": time.perf_counter() - t_start})
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     ds.to_netcdf(args.out)

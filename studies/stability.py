@@ -58,9 +58,9 @@ def run_point(sweep: str, value: float, scene: Scene, cfg_kw: dict, seed: int = 
 
 
 def sweeps(quick: bool):
-    n = 5000 if quick else 20_000
-    full = dict(method="full", n_grains=n, k=16)
-    msa = dict(method="msa-1", n_grains=n)
+    n = 3000 if quick else 20_000
+    full = dict(method="full", n_grains=n, k=16, max_iter=40)
+    msa = dict(method="msa-1", n_grains=n, max_iter=40)
     base = Scene()
     pts = []
     for g in ([50, 300] if quick else [30, 100, 300, 1000]):

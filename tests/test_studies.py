@@ -1,0 +1,43 @@
+"""The studies' --quick modes run end to end (each under 2 minutes) and record what they must."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import xarray as xr
+
+from studies import speed_accuracy, stability
+
+
+def test_stability_quick_records_every_failure_mode(tmp_path):
+    out = tmp_path / "stab.nc"
+    assert stability.main(["--quick", "--out", str(out), "--figures", str(tmp_path / "figs")]) == 0
+    ds = xr.open_dataset(out)
+    sweep, outcome, warn = ds.sweep.values, ds.outcome.values, ds.warnings.values
+    k1 = (sweep == "k") & (ds.value.values == 1)
+    assert outcome[k1][0] == "error:SceneError"  # k = 1 refused before the solve
+    light = (sweep == "proposal-light-tail") & (ds.value.values == 1)
+    assert "ProposalTailWarning" in warn[light][0]
+    hard = (sweep == "stress_ratio") & (ds.value.values == 2.0) & (ds.method.values == "full")
+    assert all("StressTargetWarning" in w for w in warn[hard])  # flagged, never silently wrong
+    few = (sweep == "grains") & (ds.value.values == 50)
+    assert all("SmallPopulationWarning" in w for w in warn[few])
+    big_bw = (sweep == "bandwidth") & (ds.value.values == 10.0)
+    assert "OversmoothingWarning" in warn[big_bw][0]
+    assert json.loads(ds.attrs["msa_vs_full"])
+    assert (tmp_path / "figs" / "stability_map.png").exists()
+    assert (tmp_path / "figs" / "pf_vs_anisotropy.png").exists()
+
+
+def test_speed_accuracy_quick_writes_the_pareto_data(tmp_path):
+    out = tmp_path / "sa.nc"
+    assert speed_accuracy.main(["--quick", "--out", str(out), "--figures", str(tmp_path / "figs")]) == 0
+    ds = xr.open_dataset(out)
+    assert np.all(ds.seconds.values > 0)
+    conv = ds.converged.values == 1
+    assert conv.sum() >= 0.8 * conv.size
+    # more grains, smaller error, for the MSTE (noise-dominated)
+    m = (ds.method.values == "msa-1") & (ds.path.values == "binned")
+    n, e = ds.n_grains.values[m], ds.L1_Pf.values[m]
+    assert e[np.argmax(n)] < e[np.argmin(n)]
+    assert (tmp_path / "figs" / "pareto.png").exists()
