@@ -93,7 +93,8 @@ def _start_from_dataset(ds: xr.Dataset, solver, rng: np.random.Generator):
             return solver.initial_state_from_contacts(F, theta.ravel(), None)
         t = float(ds.attrs.get("mean_t", solver.target.sum()))
         return FullState(dens, np.array([ds.attrs.get("lambda_x", 0.0), ds.attrs.get("lambda_y", 0.0)]),
-                         t, t * t / 4)
+                         t, float(ds.attrs.get("var_t", t * t / 4)), float(ds.attrs.get("u_mean", np.nan)),
+                         float(ds.attrs.get("u_var", np.nan)))
     theta = solver.statics.theta if solver.scene.protocol == "exact" else solver.statics.theta[:solver.config.n_grains]
     F = dens.sample(dens.theta_index(dens.symmetry.reduce(theta)).ravel(), rng)
     th = theta.ravel()
@@ -218,7 +219,8 @@ def _write_checkpoint(path, solver, scene, config, seed, state, history, rng) ->
         data["joint"] = (("theta_grid", "x_grid"), d.joint)
         attrs.update(scale=d.scale, x_tail=d.x_tail, tail_slope=d.tail_slope, bw=json.dumps(list(d.bandwidth)),
                      n_eff=d.n_eff, x_max=float(d.x_edges[-1]), period=float(d.theta_edges[-1]),
-                     symmetry=d.symmetry.level, t_mean=state.t_mean, t_var=state.t_var)
+                     symmetry=d.symmetry.level, t_mean=state.t_mean, t_var=state.t_var,
+                     u_mean=state.u_mean, u_var=state.u_var)
     else:
         data["X"] = ("contact", state.X)
         data["Y"] = ("contact", state.Y)
@@ -255,7 +257,8 @@ def load_checkpoint(path, solver, scene: Scene, config: SolverConfig, seed: int)
                                log_cond=ds["log_cond"].values, joint=ds["joint"].values,
                                x_tail=float(a["x_tail"]), tail_slope=float(a["tail_slope"]),
                                bandwidth=tuple(json.loads(a["bw"])), n_eff=float(a["n_eff"]))
-        state = FullState(dens, lam, float(a["t_mean"]), float(a["t_var"]))
+        state = FullState(dens, lam, float(a["t_mean"]), float(a["t_var"]), float(a.get("u_mean", np.nan)),
+                          float(a.get("u_var", np.nan)))
     else:
         state = MSAState(ds["X"].values, ds["Y"].values, lam, ds["q_log"].values if "q_log" in ds else None)
     return state, history, json.loads(a["rng_state"])

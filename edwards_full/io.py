@@ -211,6 +211,9 @@ def build_dataset(sol: "Solution") -> xr.Dataset:
         "n_pooled_iterations": len(res.samples), "n_eff_contacts": float(n_eff),
         "residual_norm": "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)",
     }
+    for name, key in (("t_mean", "mean_t"), ("t_var", "var_t"), ("u_mean", "u_mean"), ("u_var", "u_var")):
+        if hasattr(res.state, name):  # the full solver's proposal state: a restart or a sampler needs it
+            attrs[key] = float(getattr(res.state, name))
     if cfg.method == "full":
         attrs["k"] = int(cfg.k)
         attrs["proposal"] = cfg.proposal

@@ -54,7 +54,6 @@ import uuid
 import warnings
 from collections import deque
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -109,6 +108,13 @@ class Law:
         <F> of f = F/<F> (the solution's ``mean_F``).
     source : dict
         Attributes of the solution copied into the output (method, seed, n_grains, ...).
+    u_mean, u_var : float
+        Full solver with the ``mixture`` proposal: moments of the weighted ray load u = sum_beta F_beta
+        that the proposal is fitted to: read from the file's attrs ``u_mean``, ``u_var``; for files
+        written before those were stored, :func:`law_from_dataset` measures them once by a pilot
+        application of the map (:data:`PILOT_GRAINS` grains, a fixed generator): a function of the
+        solution only, the same for every chunk and worker.
+        NaN (the proposal's ``ray-gamma`` fallback) for other proposals.
     """
 
     method: str
@@ -121,6 +127,8 @@ class Law:
     t_norm: float
     F_norm: float
     source: dict = field(default_factory=dict)
+    u_mean: float = float("nan")
+    u_var: float = float("nan")
 
 
 def law_from_dataset(ds: xr.Dataset) -> Law:
@@ -166,7 +174,38 @@ def law_from_dataset(ds: xr.Dataset) -> Law:
     t = float(scene.stress.mean_t)
     source = {k: ds.attrs[k] for k in ("method", "seed", "n_grains", "converged", "scene", "config", "k",
                                        "source", "status") if k in ds.attrs}
-    return Law(method, scene, config, dens, lam, t, t * t / 4, t, F_norm, source)
+    law = Law(method, scene, config, dens, lam, t, float(ds.attrs.get("var_t", t * t / 4)), t, F_norm, source)
+    if method == "full" and config.proposal == "mixture":
+        um, uv = float(ds.attrs.get("u_mean", np.nan)), float(ds.attrs.get("u_var", np.nan))
+        if math.isfinite(um) and math.isfinite(uv) and uv > 0:  # stored by the solve
+            from dataclasses import replace
+
+            law = replace(law, u_mean=um, u_var=uv)
+        else:  # files written before the moments were stored
+            law = _with_pilot_u_moments(law)
+    return law
+
+
+#: grains of the pilot application that fits the ``mixture`` proposal (fixed generator, see :class:`Law`)
+PILOT_GRAINS = 32_768
+PILOT_SEED = 20041130
+
+
+def _with_pilot_u_moments(law: Law) -> Law:
+    from dataclasses import replace
+
+    from .full import FullSolver, FullState
+
+    rng = np.random.default_rng(np.random.SeedSequence(PILOT_SEED))
+    statics = solve_grains(sample_fabric(law.scene.fabric, PILOT_GRAINS, rng))
+    solver = FullSolver(law.scene, law.config.replace(n_grains=PILOT_GRAINS), statics)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        new, _, _ = solver.step(FullState(law.density, np.array(law.lam, float), law.t_mean, law.t_var), rng)
+    um, uv = float(getattr(new, "u_mean", np.nan)), float(getattr(new, "u_var", np.nan))
+    if not (math.isfinite(um) and math.isfinite(uv) and uv > 0):
+        return law
+    return replace(law, u_mean=um, u_var=uv)
 
 
 # ----------------------------------------------------------------------------------------
@@ -187,6 +226,10 @@ def chunk_seed(seed: int, i: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(int(seed), spawn_key=(int(i),))
 
 
+#: solver warnings about the re-estimated density of the step, which sampling discards
+_IRRELEVANT_WARNINGS = frozenset({"OversmoothingWarning"})
+
+
 @dataclass
 class Partial:
     """Sums of some chunks: ``arrays`` (name -> float64 array), grains, chunks, diagnostics."""
@@ -195,15 +238,20 @@ class Partial:
     n_grains: int
     n_chunks: int
     ess_sum: float = 0.0
-    warnings: tuple[str, ...] = ()
+    warnings: tuple[tuple[str, int, str], ...] = ()  # (class, chunks that raised it, first message)
 
 
 def add_partials(a: Partial, b: Partial) -> Partial:
     """a + b (the one reduction used in process and on a cluster, always as a left fold in chunk order)."""
     if a.arrays.keys() != b.arrays.keys():
         raise ValueError("partials of different statistics cannot be added")
+    seen = {cls: (n, msg) for cls, n, msg in a.warnings}
+    for cls, n, msg in b.warnings:  # per warning class: chunks that raised it, the first message
+        m0, msg0 = seen.get(cls, (0, msg))
+        seen[cls] = (m0 + n, msg0)
     return Partial({k: a.arrays[k] + b.arrays[k] for k in a.arrays}, a.n_grains + b.n_grains,
-                   a.n_chunks + b.n_chunks, a.ess_sum + b.ess_sum, tuple(sorted(set(a.warnings) | set(b.warnings))))
+                   a.n_chunks + b.n_chunks, a.ess_sum + b.ess_sum,
+                   tuple((cls, n, msg) for cls, (n, msg) in sorted(seen.items())))
 
 
 def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSample, dict]:
@@ -218,6 +266,8 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSamp
     if law.method == "full":
         solver = FullSolver(law.scene, cfg, statics)
         state = FullState(law.density, lam, law.t_mean, law.t_var)
+        if math.isfinite(law.u_mean):  # the mixture proposal's fit (a pilot's, see Law)
+            state.u_mean, state.u_var = law.u_mean, law.u_var
     else:
         solver = MSASolver(law.scene, cfg, statics, rng)
         dens = law.density
@@ -242,7 +292,12 @@ def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[st
             acc = accs.get(name)
             accs[name] = got if acc is None else {k: acc[k] + v for k, v in got.items()}
     sums = {f"{name}/{k}": np.asarray(v, dtype=np.float64) for name in stats for k, v in accs.get(name, {}).items()}
-    msgs = tuple(sorted({f"{type(w.message).__name__}: {w.message}" for w in caught}))
+    first: dict[str, str] = {}
+    for w in caught:
+        cls = type(w.message).__name__
+        if cls not in _IRRELEVANT_WARNINGS:
+            first.setdefault(cls, str(w.message))
+    msgs = tuple((cls, 1, msg) for cls, msg in sorted(first.items()))
     return Partial(sums, int(size), 1, float(diag.get("ess", 1.0)) * size, msgs)
 
 
@@ -746,8 +801,11 @@ def _to_dataset(acc: Partial, law: Law, names, n_grains, chunk, seed, interrupte
                     "solution's stored law P(F | theta) and Lagrange multipliers; chunk i uses "
                     "SeedSequence(seed).spawn(n_chunks)[i]; sums added in chunk order",
         "mean_ess": float(acc.ess_sum / acc.n_grains) if acc.n_grains else float("nan"),
+        "proposal": str(law.config.proposal) if law.method == "full" else "",
+        "proposal_u_mean": float(law.u_mean), "proposal_u_var": float(law.u_var),
         "wall_time": float(wall), "executed_on": where,
-        "solver_warnings": " | ".join(acc.warnings),
+        "solver_warnings": " | ".join(f"{cls} in {n} of {acc.n_chunks} chunks, first: {msg}"
+                                      for cls, n, msg in acc.warnings),
         "source_seed": int(src.get("seed", -1)), "source_n_grains": int(src.get("n_grains", -1)),
         "source_converged": int(src.get("converged", -1)),
         "source_scene": str(src.get("scene", law.scene.to_json())),

@@ -75,6 +75,16 @@ def test_repeatable_and_independent_of_the_order_chunks_are_computed(solution, r
     assert not np.array_equal(other.pst_weight.values, reference.pst_weight.values)
 
 
+def test_mixture_proposal_is_fitted_once_by_a_fixed_pilot(solution):
+    a, b = law_from_dataset(solution), law_from_dataset(solution)
+    if a.config.proposal != "mixture":
+        assert np.isnan(a.u_mean)
+        return
+    assert np.isfinite(a.u_mean) and a.u_var > 0
+    assert (a.u_mean, a.u_var) == (b.u_mean, b.u_var)  # a function of the solution only
+    assert a.u_mean == pytest.approx(4 * a.F_norm, rel=0.05)  # u = sum of the 4 forces
+
+
 def test_totals_equal_the_number_of_grains(reference):
     r = reference
     assert r.attrs["n_grains_done"] == N and r.attrs["partial"] == 0 and r.attrs["method"] == "full"
