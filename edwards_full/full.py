@@ -219,7 +219,19 @@ class FullSolver:
     # -- one iteration -----------------------------------------------------------------
     chunk = 32_768  # grains per chunk: temporaries of (chunk, k, 4) stay small and in cache
 
-    def step(self, state: FullState, rng: np.random.Generator) -> tuple[FullState, GrainSample, dict]:
+    def step(self, state: FullState, rng: np.random.Generator,
+             estimate: bool = True) -> tuple[FullState, GrainSample, dict]:
+        """One application of the map.
+
+        Parameters
+        ----------
+        state : FullState
+        rng : numpy.random.Generator
+        estimate : bool
+            Estimate the next law from the weighted contacts (pass 2).  A sampler
+            drawing grains from a converged law needs only the grains: False
+            returns ``state`` unchanged as the next state.
+        """
         cfg, st = self.config, self.statics
         n = st.n
         k = cfg.k
@@ -270,6 +282,9 @@ class FullSolver:
             growth = float(np.sum(W * t) / n / self.target.sum())
             t /= growth
             diag["growth"] = growth
+        sample = GrainSample(st, s, t, W)
+        if not estimate:
+            return state, sample, diag
         # pass 2: bin the weighted contacts of every candidate
         mean_F = float(np.sum(W * t * G) / (4 * n))
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
@@ -296,7 +311,6 @@ class FullSolver:
         u = t * G
         um = float(np.sum(W * u) / n)
         uv = float(np.sum(W * (u - um) ** 2) / n)
-        sample = GrainSample(st, s, t, W)
         return FullState(new_dens, lam, tm, tv, um, uv), sample, diag
 
     @staticmethod

@@ -274,7 +274,8 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSamp
         F = dens.sample(dens.theta_index(dens.symmetry.reduce(theta)).ravel(), rng)
         th = theta.ravel()
         state = MSAState(np.abs(F * np.cos(th)), np.abs(F * np.sin(th)), lam, None)
-    _, grains, diag = solver.step(state, rng)
+    _, grains, diag = (solver.step(state, rng, estimate=False) if isinstance(state, FullState)
+                       else solver.step(state, rng))
     return grains, diag
 
 
