@@ -188,7 +188,18 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
     tx, ty = scene.stress.w_x, scene.stress.w_y
     off_ratio = abs((mx / my) / (tx / ty) - 1.0)
     off_scale = abs((mx + my) / (tx + ty) - 1.0)
-    if off_ratio > 0.01 or off_scale > 0.01:
+    # a miss is more than 1 % and more than 4 standard errors of the grains' mean loads (n = the
+    # solver's grains: the pooled iterations share them), so small populations are not flagged for noise
+    gx = np.sum(s.weight * s.w_x, axis=1)
+    gy = np.sum(s.weight * s.w_y, axis=1)
+    n = solver.config.n_grains
+    d_ratio = gx / mx - gy / my
+    d_scale = (gx + gy) / (mx + my)
+    tol_ratio = max(0.01, 4 * float(np.std(d_ratio)) / np.sqrt(n))
+    tol_scale = max(0.01, 4 * float(np.std(d_scale)) / np.sqrt(n))
+    if solver.control == "rescale":
+        tol_scale = 0.01  # rescaled exactly
+    if off_ratio > tol_ratio or off_scale > tol_scale:
         msg = (f"the loads miss the scene's stress: <w_x>/<w_y> = {mx / my:.4f} against {tx / ty:.4f}, "
                f"<t> = {mx + my:.4f} against {tx + ty:.4f} (stress control {solver.control!r}, last lambda "
                f"{result.history['lambda_x'][-1]:.3g}, {result.history['lambda_y'][-1]:.3g}); the anisotropy "

@@ -25,6 +25,7 @@ import numpy as np
 import xarray as xr
 
 from edwards_full import Scene, SolverConfig, solve
+from edwards_full.density import GridSpec
 from edwards_full.fixedpoint import pf_histogram
 
 EDGES = np.linspace(0.0, 8.0, 161)
@@ -71,8 +72,10 @@ def sweep_points(quick: bool):
         if bw != 1.0 and n != grains[-1]:
             continue  # the bandwidth rule is swept at the largest N only
         yield method, k, n, "binned", bw
-    for method, k in methods[:3]:
-        yield method, k, grains[0], "exact", 1.0  # the exact (scikit-learn) path where affordable
+    # the density path matters to the full solver only (the MSTE never estimates a density while it
+    # iterates); the exact (scikit-learn) path is affordable on a coarse grid at a few hundred grains
+    for path in ("binned", "exact"):
+        yield "full", 4, 300, path + "-coarse", 1.0
 
 
 def main(argv=None) -> int:
@@ -91,8 +94,11 @@ def main(argv=None) -> int:
     refs = {m: reference(m, ref_n, ref_seeds, ref_k) for m in ("msa-1", "msa-2", "full")}
     rows = []
     for method, k, n, path, bw in sweep_points(args.quick):
-        cfg = SolverConfig(method=method, n_grains=n, k=max(k, 2), density_path=path, bandwidth_factor=bw,
-                           max_iter=60)
+        extra = {}
+        if path.endswith("-coarse"):
+            extra["grid"] = GridSpec(n_x=160, n_theta=8)
+        cfg = SolverConfig(method=method, n_grains=n, k=max(k, 2), density_path=path.replace("-coarse", ""),
+                           bandwidth_factor=bw, max_iter=60, **extra)
         t0 = time.perf_counter()
         try:
             sol = solve(Scene(), cfg, seed=7)
