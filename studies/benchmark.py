@@ -24,6 +24,7 @@ def bench(method: str, n: int, seed: int, **kw) -> dict:
     sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
     total = time.perf_counter() - t0
     h = sol.result.history
+    bench.histories[method] = h
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
@@ -44,9 +45,20 @@ def main(argv=None) -> int:
     for r in rows:
         print(json.dumps(r))
     ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
-    print(json.dumps({"full_over_msa1_time_ratio": ratio}))
+    # at equal final residual: the full solver's residual (and lag residual) first at or below the
+    # residual msa-1 converged with (its noise floor is higher: one candidate per grain)
+    target = rows[0]["final_residual"]
+    h = bench.histories["full"]
+    r, rl, wall = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time"))
+    hit = np.nonzero((r <= target) & (rl <= 1.5 * target))[0]
+    t_eq = float(wall[hit[0]]) if hit.size else float("nan")
+    print(json.dumps({"full_over_msa1_time_ratio_to_own_convergence": ratio,
+                      "msa1_final_residual": target, "full_seconds_to_that_residual": t_eq,
+                      "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}))
     return 0
 
+
+bench.histories = {}
 
 if __name__ == "__main__":
     sys.exit(main())
