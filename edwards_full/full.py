@@ -56,7 +56,7 @@ class KBiasWarning(RuntimeWarning):
 
 
 class WeightDegeneracyWarning(RuntimeWarning):
-    """The importance weights collapsed onto few candidates (mean per-grain ESS below 10 %)."""
+    """The importance weights collapsed onto few candidates (mean per-grain ESS below 30 %)."""
 
 
 @dataclass
@@ -173,15 +173,31 @@ class FullSolver:
         return FullState(dens, np.zeros(2), tm, tv)
 
     # -- proposal -----------------------------------------------------------------
-    def _propose_t(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
+    @staticmethod
+    def _tilt_rate(state: FullState, s: np.ndarray, G: np.ndarray) -> np.ndarray:
+        """The last iteration's tilt exp(-lambda . w) as a decay rate in the ray load u = t G.
+
+        lambda . w = t (lambda_x (1 + s) + lambda_y (1 - s)) / 2, so along a ray the
+        target in u gains the rate (lambda_x (1 + s) + lambda_y (1 - s)) / (2 G):
+        without it a strong tilt (anisotropic stress) leaves the proposal far
+        from the target on the rays it favours and the weights collapse.
+        """
+        lx, ly = float(state.lam[0]), float(state.lam[1])
+        if lx == 0.0 and ly == 0.0:
+            return np.zeros_like(G)
+        return 0.5 * (lx * (1.0 + s) + ly * (1.0 - s)) / G
+
+    def _propose_t(self, state: FullState, G: np.ndarray, rng: np.random.Generator, s: np.ndarray | None = None):
         """Draw t per candidate; returns t and log q(t | s), shapes like G."""
         cfg = self.config
+        tilt = np.zeros_like(G) if s is None else self._tilt_rate(state, s, G)
         if cfg.proposal == "mixture" and np.isfinite(state.u_mean) and state.u_var > 0:
-            return self._propose_mixture(state, G, rng)
+            return self._propose_mixture(state, G, rng, tilt)
         if cfg.proposal in ("ray-gamma", "light-tail", "mixture"):
             kappa = state.density.tail_slope / state.density.scale  # tail rate of P(F), per force unit
             factor = 2.0 if cfg.proposal == "light-tail" else cfg.tail_safety
-            rate = factor * 0.5 * kappa * G
+            base = factor * 0.5 * kappa
+            rate = np.maximum(base + factor * tilt, 0.25 * base) * G
             shape = 2.0
         else:  # one Gamma law in t fitted to the last iteration, rate widened by tail_safety
             shape = max(state.t_mean ** 2 / state.t_var, 1.0)
@@ -192,19 +208,25 @@ class FullSolver:
 
     mixture_defensive = 0.15  # weight of the heavy-tailed component
 
-    def _propose_mixture(self, state: FullState, G: np.ndarray, rng: np.random.Generator):
+    def _propose_mixture(self, state: FullState, G: np.ndarray, rng: np.random.Generator,
+                         tilt: np.ndarray | None = None):
         """u = t G from a Gamma law fitted to the last iteration's weighted u, mixed with a heavy tail.
 
         In the exponential tail of P every ray's target decays like exp(-kappa u / 2)
         whatever its force ratios, so one law in u suits all rays.  The fitted
         component follows the body (shape about 4, against Gamma(2) of ``ray-gamma``);
         the defensive Gamma(2, tail_safety kappa / 2) keeps the mixture's tail heavier
-        than the target's, so the weights stay bounded.
+        than the target's, so the weights stay bounded.  Under a tilt both rates
+        follow each ray's tilt rate (the fitted one about its mean, since the
+        fitted moments already carry the average tilt).
         """
         kappa = state.density.tail_slope / state.density.scale
         a1 = state.u_mean ** 2 / state.u_var
         b1 = a1 / state.u_mean
         a2, b2 = 2.0, self.config.tail_safety * 0.5 * kappa
+        if tilt is not None and np.any(tilt):
+            b1 = np.maximum(b1 + tilt - tilt.mean(), 0.25 * b1)
+            b2 = np.maximum(b2 + self.config.tail_safety * tilt, 0.25 * b2)
         eps = self.mixture_defensive
         heavy = rng.random(G.shape) < eps
         u = np.where(heavy, rng.gamma(a2, 1.0, G.shape) / b2, rng.gamma(a1, 1.0, G.shape) / b1)
@@ -251,7 +273,7 @@ class FullSolver:
             s_c = st.s_lo[sl, None] + u * st.width[sl, None]
             g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])  # forces per unit t
             G_c = g.sum(axis=-1)
-            t_c, logq = self._propose_t(state, G_c, rng)
+            t_c, logq = self._propose_t(state, G_c, rng, s_c)
             logp = dens.log_pdf_rows(t_c[..., None] * g, self._rows[sl])
             logw[sl] = self.upsilon_power * logp.sum(axis=-1) + np.log(0.5 * t_c) - logq
             s[sl], t[sl], G[sl] = s_c, t_c, G_c
@@ -334,7 +356,7 @@ class FullSolver:
             warnings.warn(OversmoothingWarning(
                 f"force bandwidth {h:.3f} <F> exceeds {self.max_bandwidth} <F>: P(F) is smoothed out of shape "
                 f"(P(0) up, tail flattened); bandwidth factor {self.config.bandwidth_factor}"), stacklevel=3)
-        if diag["ess"] < 0.1 and not getattr(self, "_warned_ess", False):
+        if diag["ess"] < 0.3 and not getattr(self, "_warned_ess", False):
             self._warned_ess = True
             warnings.warn(WeightDegeneracyWarning(
                 f"importance weights degenerate: mean per-grain ESS {diag['ess']:.3f}, min "

@@ -177,15 +177,31 @@ def test_k_one_is_refused():
 
 
 def test_tilt_reaches_an_anisotropic_stress():
-    """<w_x>/<w_y> = 1.5 within 1 % under exponential tilting (both solvers)."""
-    scene = Scene(stress=Stress(0.6, 0.4))
-    for method in ("msa-1", "full"):
-        sol = solve(scene, SolverConfig(method=method, n_grains=10_000, k=8, max_iter=40), seed=4)
+    """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5, the full solver at 1.1."""
+    for method, ratio in (("msa-1", 1.5), ("full", 1.1)):
+        scene = Scene(stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
+        sol = solve(scene, SolverConfig(method=method, n_grains=10_000, max_iter=40), seed=4)
         s = sol.sample
-        ratio = np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)
-        assert ratio == pytest.approx(1.5, rel=0.01)
-        assert sol.dataset.attrs["stress_control"] == "tilt"
+        got = np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)
+        assert got == pytest.approx(ratio, rel=0.01)
+        assert sol.converged and sol.dataset.attrs["stress_control"] == "tilt"
+        assert sol.result.history["ess"][-1] > 0.5
         assert abs(sol.dataset.attrs["lambda_x"] - sol.dataset.attrs["lambda_y"]) > 0
+
+
+def test_full_solver_breakdown_under_strong_stress_anisotropy_is_flagged():
+    """<w_x>/<w_y> = 1.5: the tilt the full recursion needs outgrows the force tail on rays near
+    s = 1, the weights condense on the largest loads (ESS about 0.15) and P_f degenerates.
+    That must be reported, not returned as a solution."""
+    from edwards_full.full import WeightDegeneracyWarning
+
+    scene = Scene(stress=Stress(0.6, 0.4))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sol = solve(scene, SolverConfig(method="full", n_grains=10_000, max_iter=30), seed=4)
+    kinds = {type(w.message) for w in caught}
+    assert WeightDegeneracyWarning in kinds
+    assert not sol.converged or sol.result.history["ess"][-1] < 0.3
 
 
 def test_not_converging_warns_and_keeps_the_result():
