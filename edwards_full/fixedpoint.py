@@ -69,6 +69,37 @@ def pf_histogram(sample: GrainSample, edges: np.ndarray | None = None) -> np.nda
     return dens / (w.sum() * np.diff(edges))
 
 
+def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int = 32_768):
+    """P_f of all grains and of the even and odd grains, in one chunked pass.
+
+    All three use the mean force of the whole sample (the halves' own means
+    differ from it only by noise).  Uniform ``edges`` from 0; bincount in chunks
+    keeps the temporaries small (the full solver has 4 k contacts per grain).
+    """
+    n_bins = edges.size - 1
+    inv = 1.0 / (edges[1] - edges[0])
+    st, s, t, W = sample.statics, sample.s, sample.t, sample.weight
+    sumF = 0.0
+    for c in range(0, sample.n, chunk):
+        sl = slice(c, c + chunk)
+        G = 0.5 * (st.c[sl].sum(axis=1)[:, None] + s[sl] * st.d[sl].sum(axis=1)[:, None])
+        sumF += float(np.sum(W[sl] * t[sl] * G))
+    mean = sumF / (4.0 * float(W.sum()))
+    hist = np.zeros((2, n_bins + 1))
+    for c in range(0, sample.n, chunk):
+        sl = slice(c, c + chunk)
+        F = 0.5 * t[sl][..., None] * (st.c[sl][:, None, :] + s[sl][..., None] * st.d[sl][:, None, :])
+        ix = np.minimum(F * (inv / mean), n_bins).astype(np.intp)
+        w = np.broadcast_to(W[sl][..., None], F.shape)
+        parity = (np.arange(sl.start, sl.start + F.shape[0]) % 2)[:, None, None]
+        hist += np.bincount((ix + parity * (n_bins + 1)).ravel(), weights=w.ravel(),
+                            minlength=2 * (n_bins + 1)).reshape(2, n_bins + 1)
+    width = np.diff(edges)
+    halves = hist[:, :n_bins] / (hist.sum(axis=1, keepdims=True) * width)
+    full = hist.sum(axis=0)[:n_bins] / (hist.sum() * width)
+    return full, halves[0], halves[1]
+
+
 def _l1(p: np.ndarray, q: np.ndarray, edges: np.ndarray) -> float:
     return float(np.sum(np.abs(p - q) * np.diff(edges)))
 
@@ -147,8 +178,8 @@ class FixedPointDriver:
         try:
             for it in range(it0, it0 + cfg.max_iter + cfg.n_avg):
                 state, sample, diag = self.solver.step(state, rng)
-                pf = pf_histogram(sample, edges)
-                floor = _l1(pf_histogram(sample.half(0), edges), pf_histogram(sample.half(1), edges), edges) / np.sqrt(2)
+                pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
+                floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
                 r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
                 rlag = _l1(pf, laws[-cfg.lag], edges) if len(laws) >= cfg.lag else float("nan")
                 laws.append(pf)

@@ -229,7 +229,8 @@ class FullSolver:
             b2 = np.maximum(b2 + self.config.tail_safety * tilt, 0.25 * b2)
         eps = self.mixture_defensive
         heavy = rng.random(G.shape) < eps
-        u = np.where(heavy, rng.gamma(a2, 1.0, G.shape) / b2, rng.gamma(a1, 1.0, G.shape) / b1)
+        u = rng.gamma(a1, 1.0, G.shape) / b1
+        u[heavy] = rng.gamma(a2, 1.0, int(heavy.sum())) / (b2[heavy] if np.ndim(b2) else b2)
 
         def log_gamma(x, a, b):
             return a * np.log(b) + (a - 1.0) * np.log(x) - b * x - special.gammaln(a)

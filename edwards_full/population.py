@@ -69,8 +69,14 @@ def jackknife_weights(w: np.ndarray) -> np.ndarray:
     # a row dominated by one candidate has no useful leave-one-out estimates: keep it plain
     plain = np.max(w, axis=-1, keepdims=True) > 0.5 * S
     rest = np.where(plain, S, S - w)
-    A = np.sum(1.0 / rest, axis=-1, keepdims=True)
-    jack = k * w / S - (k - 1) / k * w * (A - 1.0 / rest)
+    inv_rest = 1.0 / rest
+    A = np.sum(inv_rest, axis=-1, keepdims=True)
+    # in place: the arrays are (n, k) with n k in the millions
+    corr = np.subtract(A, inv_rest, out=inv_rest)
+    corr *= w
+    corr *= (k - 1) / k
+    jack = w * (k / S)
+    jack -= corr
     return np.where(plain, w / S, jack)
 
 
