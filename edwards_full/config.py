@@ -31,9 +31,10 @@ class SolverConfig:
     n_grains : int
         Grains in the population (>= 1).
     k : int
-        Candidate loads per grain per iteration (full solver); 16 by default: with the
-        jackknife weights the fixed point moves by about 0.01 in P_f(0) from k = 16 to 32
-        (README, "bias in k").
+        Candidate loads per grain per iteration (full solver); 32 by default: the
+        jackknife-corrected fixed point still moves by about 0.01 in P_f(0) from k = 16
+        to 32, and studies/speed_accuracy.py finds k = 32 on 10^4 grains the cheapest way
+        to L1(P_f) <= 0.01 (README, "bias in k").
     proposal : {"ray-gamma", "mixture", "gamma", "light-tail"}
         Proposal of the candidates' t (s is stratified uniform on the grain's
         stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
@@ -82,7 +83,7 @@ class SolverConfig:
 
     method: str = "full"
     n_grains: int = 100_000
-    k: int = 16
+    k: int = 32
     proposal: str = "mixture"
     tail_safety: float = 0.6
     weights: str = "jackknife"

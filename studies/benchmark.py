@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=250_000)
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--k", type=int, default=16)
+    ap.add_argument("--k", type=int, default=32)
     args = ap.parse_args(argv)
     rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
             bench("full", args.grains, args.seed, k=args.k)]

@@ -24,7 +24,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=250_000)
     ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--k", type=int, default=16)
+    ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--out", default="data/full_vs_msa.nc")
     ap.add_argument("--figures", default="data/figures_full_vs_msa")
     ap.add_argument("--markdown", default=None)

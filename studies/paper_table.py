@@ -55,7 +55,7 @@ ROWS = [
 ]
 
 
-def run_table(runs: list[str], seeds: list[int], n_grains: int, k: int = 16, quiet: bool = False,
+def run_table(runs: list[str], seeds: list[int], n_grains: int, k: int = 32, quiet: bool = False,
               extra: dict | None = None):
     """Solve every (method:protocol) at every seed.
 
@@ -139,7 +139,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=250_000)
     ap.add_argument("--seeds", type=int, default=4)
-    ap.add_argument("--k", type=int, default=16)
+    ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--runs", nargs="+", default=["msa-1:exact", "msa-2:exact", "msa-1:paper", "msa-2:paper"])
     ap.add_argument("--out", default="data/paper_table.nc")
     ap.add_argument("--markdown", default=None)

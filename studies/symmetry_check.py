@@ -25,7 +25,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=100_000)
     ap.add_argument("--seeds", type=int, default=2)
-    ap.add_argument("--k", type=int, default=16)
+    ap.add_argument("--k", type=int, default=32)
     args = ap.parse_args(argv)
     edges = np.linspace(0, 8, 161)
     l1 = lambda p, q: float(np.sum(np.abs(p - q) * np.diff(edges)))
