@@ -69,7 +69,7 @@ def pf_histogram(sample: GrainSample, edges: np.ndarray | None = None) -> np.nda
     return dens / (w.sum() * np.diff(edges))
 
 
-def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int = 32_768):
+def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = None):
     """P_f of all grains and of the even and odd grains, in one chunked pass.
 
     All three use the mean force of the whole sample (the halves' own means
@@ -78,6 +78,8 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int = 32_768):
     """
     n_bins = edges.size - 1
     inv = 1.0 / (edges[1] - edges[0])
+    if chunk is None:  # about 4 MB of temporaries, as in the full solver's step
+        chunk = max(1024, (1 << 19) // (4 * sample.k))
     st, s, t, W = sample.statics, sample.s, sample.t, sample.weight
     sumF = 0.0
     for c in range(0, sample.n, chunk):

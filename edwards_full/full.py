@@ -240,7 +240,14 @@ class FullSolver:
         return t, logq_u + np.log(G)  # q(t) = q_u(t G) G
 
     # -- one iteration -----------------------------------------------------------------
-    chunk = 32_768  # grains per chunk: temporaries of (chunk, k, 4) stay small and in cache
+    #: contacts per chunk: temporaries of (chunk, k, 4) stay near 4 MB, below the size at which
+    #: every allocation is a fresh mapping (page faults cost more than the arithmetic here)
+    chunk_contacts = 1 << 19
+
+    @property
+    def chunk(self) -> int:
+        """Grains per chunk."""
+        return max(1024, self.chunk_contacts // (4 * self.config.k))
 
     def step(self, state: FullState, rng: np.random.Generator,
              estimate: bool = True) -> tuple[FullState, GrainSample, dict]:

@@ -84,7 +84,9 @@ def theta_law(sample, scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 def build_dataset(sol: "Solution") -> xr.Dataset:
     """Every observable of a solve, with the names of DATASET.md (see the README for additions)."""
     res, scene, cfg = sol.result, sol.scene, sol.config
-    sample = res.pooled
+    # observables from at most 8 candidates per grain (systematic resampling, fixed seed): unbiased,
+    # and a k = 32 solution's pooled grains would otherwise mean 10^8 contacts to histogram
+    sample = res.pooled.thin(8, np.random.default_rng(np.random.SeedSequence([sol.seed, 8])))
     F, theta, wc = sample.contacts()
     data: dict[str, xr.Variable] = {}
     coords: dict[str, xr.Variable] = {}

@@ -179,6 +179,28 @@ class GrainSample:
         return GrainSample(self.statics, self.s[rows, j][:, None], self.t[rows, j][:, None],
                            np.ones((self.n, 1)))
 
+    def thin(self, m: int, rng: np.random.Generator) -> "GrainSample":
+        """At most ``m`` equally weighted candidates per grain, by systematic resampling within each grain.
+
+        Unbiased for every weighted average (each grain still counts once), at the
+        cost of a little resampling noise; the observables of a k = 32 solution need
+        not touch 4 x 32 contacts per grain.  Negative jackknife weights are clipped
+        to 0 for the resampling.
+        """
+        if self.k <= m:
+            return self
+        w = np.clip(self.weight, 0.0, None)
+        w /= w.sum(axis=1, keepdims=True)
+        cw = np.cumsum(w, axis=1)
+        cw[:, -1] = 1.0
+        rows = np.arange(self.n)
+        flat = (cw + rows[:, None]).ravel()  # row r's CDF spans (r, r + 1]: one searchsorted for all
+        pos = rows[:, None] + (rng.random((self.n, 1)) + np.arange(m)[None, :]) / m
+        j = np.searchsorted(flat, pos.ravel(), side="left").reshape(self.n, m) - rows[:, None] * self.k
+        j = np.clip(j, 0, self.k - 1)
+        return GrainSample(self.statics, np.take_along_axis(self.s, j, 1), np.take_along_axis(self.t, j, 1),
+                           np.full((self.n, m), 1.0 / m))
+
     def subset(self, index) -> "GrainSample":
         return GrainSample(self.statics.subset(index), self.s[index], self.t[index], self.weight[index])
 

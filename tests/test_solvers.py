@@ -296,3 +296,24 @@ def test_oversmoothing_and_small_k_warn():
         solve(Scene(), SolverConfig(method="full", n_grains=3000, bandwidth_factor=10.0, max_iter=8), seed=1)
     with pytest.warns(KBiasWarning, match="ratio bias"):
         solve(Scene(), SolverConfig(method="full", n_grains=2000, k=2, max_iter=6), seed=1)
+
+
+def test_thinning_keeps_every_weighted_mean():
+    """Systematic resampling to 8 of 32 candidates: each grain still sums to 1, and the weighted
+    mean of t moves by less than 4 standard errors (SE from the spread of t over 20 000 grains)."""
+    from edwards_full.fabric import sample_fabric
+    from edwards_full.population import GrainSample
+    from edwards_full.scene import Fabric
+    from edwards_full.statics import solve_grains
+
+    rng = np.random.default_rng(0)
+    st = solve_grains(sample_fabric(Fabric(), 20_000, rng))
+    s = st.s_lo[:, None] + rng.random((20_000, 32)) * st.width[:, None]
+    t = rng.gamma(4.0, 0.25, (20_000, 32))
+    W, _ = normalise_log_weights(-3 * t)
+    g = GrainSample(st, s, t, W)
+    h = g.thin(8, rng)
+    assert h.k == 8 and np.allclose(h.weight.sum(axis=1), 1.0)
+    se = t.std() / np.sqrt(20_000 * 8)
+    assert abs(np.sum(h.weight * h.t) - np.sum(W * t)) / 20_000 < 4 * se
+    assert np.all((h.s >= st.s_lo[:, None]) & (h.s <= st.s_hi[:, None]))
