@@ -35,6 +35,9 @@ def _progress_printer(label: str, quiet: bool):
         bits = [f"[{label}] iter {it:3d}", f"residual {r:7.4f}" if r == r else "residual     -  ",
                 f"lag {lag:7.4f}" if lag == lag else "lag     -  ", f"floor {fl:6.4f}",
                 f"ESS {h['ess'][-1]:5.3f}", f"{h['wall_time'][-1]:6.1f} s"]
+        jump = h.get("extrapolation", [0.0])[-1]
+        if jump > 0:
+            bits.append(f"extrapolated x{jump:.2f}")
         stream.write("  ".join(bits) + "\n")
         stream.flush()
 

@@ -68,6 +68,10 @@ class SolverConfig:
     density_path : {"binned", "exact"}
     damping : float
         In (0, 1]: weight of the new density estimate (1 = no damping).
+    accelerate : bool
+        Aitken extrapolation during burn-in (solvers that support it: ``full``): when the
+        residual contracts at a steady rate mu well above the noise floor, jump along the
+        last step by mu / (1 - mu) (see :class:`edwards_full.fixedpoint.FixedPointDriver`).
     start : {"exponential", "uniform", "half-normal"}
         Start law of the forces (a previous solution may be passed instead).
     max_iter, min_iter : int
@@ -95,6 +99,7 @@ class SolverConfig:
     bandwidth_factor: float = 1.0
     density_path: str = "binned"
     damping: float = 1.0
+    accelerate: bool = True
     start: str = "exponential"
     max_iter: int = 80
     min_iter: int = 6
@@ -126,6 +131,7 @@ class SolverConfig:
         need(self.bandwidth_factor > 0, f"bandwidth factor must be positive, got {self.bandwidth_factor}")
         need(self.density_path in ("binned", "exact"), f"unknown density path {self.density_path!r}")
         need(0 < self.damping <= 1, f"damping must lie in (0, 1], got {self.damping}")
+        need(isinstance(self.accelerate, bool), f"accelerate must be True or False, got {self.accelerate!r}")
         need(self.start in START_LAWS, f"unknown start law {self.start!r}; choose one of {', '.join(START_LAWS)}")
         need(self.max_iter >= 1 and self.min_iter >= 1 and self.max_iter >= self.min_iter,
              "need 1 <= min_iter <= max_iter")

@@ -17,6 +17,15 @@ also compares the law with the one ``lag`` iterations back; both must lie
 within ``tol`` times the floor for ``n_stable`` iterations in a row.  The
 contraction rate (median ratio of successive residual excesses over the floor
 while the residual is above it) is reported.
+
+Acceleration.  From the paper's MSA start the full solver's residual shrinks
+by a steady factor mu of about 0.8 per iteration: one slow mode dominates.
+During burn-in, when two successive clean contraction ratios agree and the
+residual is far above the floor, the driver asks the solver to jump along its
+last step by c = mu / (1 - mu) (Aitken's extrapolation, ``solver.extrapolate``;
+``SolverConfig.accelerate``).  Jumps stop once the residual nears the floor, so
+the iterations the convergence test passes, and those pooled, are plain ones:
+the fixed point is unchanged, only reached sooner.
 """
 from __future__ import annotations
 
@@ -31,7 +40,7 @@ from .population import GrainSample
 
 __all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure", "StressTargetWarning",
            "SmallPopulationWarning",
-           "residual_grid", "pf_histogram"]
+           "residual_grid", "pf_histogram", "aitken_factor"]
 
 RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)"
 
@@ -169,6 +178,7 @@ class FixedPointDriver:
                 "mean_w_x", "mean_w_y", "wall_time")
         for k in keys:
             hist.setdefault(k, [])
+        hist.setdefault("extrapolation", [0.0] * len(hist["residual"]))  # histories from before it existed
         t0 = time.perf_counter() - (hist["wall_time"][-1] if hist["wall_time"] else 0.0)
         if state is None:
             state = self.solver.initial_state(start, rng)
@@ -179,17 +189,22 @@ class FixedPointDriver:
         it0 = len(hist["residual"])
         try:
             for it in range(it0, it0 + cfg.max_iter + cfg.n_avg):
+                previous = state
                 state, sample, diag = self.solver.step(state, rng)
                 pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
                 floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
                 r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
                 rlag = _l1(pf, laws[-cfg.lag], edges) if len(laws) >= cfg.lag else float("nan")
                 laws.append(pf)
+                jump = 0.0
+                if converged_at is None and cfg.accelerate and hasattr(self.solver, "extrapolate"):
+                    jump = aitken_factor(hist["residual"] + [r1], hist["noise_floor"] + [floor],
+                                         hist["extrapolation"])
                 w = sample.weight
                 row = dict(residual=r1, residual_lag=rlag, noise_floor=floor,
                            mean_w_x=float(np.sum(w * sample.w_x) / sample.n),
                            mean_w_y=float(np.sum(w * sample.w_y) / sample.n),
-                           wall_time=time.perf_counter() - t0, **diag)
+                           wall_time=time.perf_counter() - t0, extrapolation=jump, **diag)
                 n_before = len(hist["residual"])
                 for k, v in row.items():
                     hist.setdefault(k, [np.nan] * n_before).append(v)
@@ -197,12 +212,14 @@ class FixedPointDriver:
                        and not (k == "residual" and not laws[:-1])]
                 if bad or not np.all(np.isfinite(pf)):
                     raise FloatingPointError(f"non-finite {', '.join(bad) or 'P_f'} at iteration {it}")
+                if jump > 0:  # burn-in only: the convergence test below sees plain iterations again
+                    state = self.solver.extrapolate(previous, state, jump)
                 if self.progress is not None:
                     self.progress(it, hist)
                 if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0:
                     self.checkpoint(it, state, hist)
                 if converged_at is None:
-                    ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag)
+                    ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
                     if streak >= cfg.n_stable:
@@ -234,12 +251,54 @@ class FixedPointDriver:
                             converged_at, status, message, _contraction(hist), samples)
 
 
+#: Aitken extrapolation: contraction rates accepted, their agreement, distance above the floor, largest jump
+AITKEN_RATE = (0.5, 0.95)
+AITKEN_AGREE = 0.1
+AITKEN_ABOVE_FLOOR = 3.0
+AITKEN_MAX_JUMP = 5.0
+
+
+def _clean(ext, i: int) -> bool:
+    """Residual ``i`` compares two plain iterations (no extrapolation after iteration ``i - 1``)."""
+    return i >= 1 and not (i - 1 < len(ext) and ext[i - 1] > 0)
+
+
+def aitken_factor(residual, floor, ext) -> float:
+    """Jump factor c = mu / (1 - mu) for the iteration just done, or 0 for none.
+
+    ``residual`` and ``floor`` run to the current iteration i; ``ext`` (the jumps made)
+    to i - 1.  The contraction rate mu is measured from the excess of the residual over
+    the noise floor on the last three residuals, which must all compare plain
+    iterations: two successive ratios in :data:`AITKEN_RATE` that agree to
+    :data:`AITKEN_AGREE`, the residual :data:`AITKEN_ABOVE_FLOOR` times above the floor.
+    Near the floor the ratio is noise, and a jump would amplify it: none is made.
+    """
+    i = len(residual) - 1
+    if i < 3 or not all(_clean(ext, j) for j in (i, i - 1, i - 2)):
+        return 0.0
+    r = np.asarray(residual[i - 2:i + 1], float)
+    f = np.asarray(floor[i - 2:i + 1], float)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(f))) or r[-1] < AITKEN_ABOVE_FLOOR * f[-1]:
+        return 0.0
+    e = r - f
+    if np.any(e <= 0):
+        return 0.0
+    rho1, rho2 = e[1] / e[0], e[2] / e[1]
+    lo, hi = AITKEN_RATE
+    if not (lo <= rho1 <= hi and lo <= rho2 <= hi and abs(rho1 - rho2) <= AITKEN_AGREE):
+        return 0.0
+    mu = float(np.sqrt(rho1 * rho2))
+    return min(mu / (1.0 - mu), AITKEN_MAX_JUMP)
+
+
 def _contraction(hist: dict) -> float:
     r = np.asarray(hist.get("residual", []), float)
     fl = np.asarray(hist.get("noise_floor", []), float)
+    ext = hist.get("extrapolation", [])
     if r.size < 4:
         return float("nan")
     excess = r - fl
     ratios = [excess[i] / excess[i - 1] for i in range(2, r.size)
-              if excess[i - 1] > 2 * fl[i - 1] and excess[i] > 0 and np.isfinite(excess[i - 1])]
+              if excess[i - 1] > 2 * fl[i - 1] and excess[i] > 0 and np.isfinite(excess[i - 1])
+              and _clean(ext, i) and _clean(ext, i - 1)]
     return float(np.median(ratios)) if ratios else float("nan")

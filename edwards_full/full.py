@@ -249,6 +249,17 @@ class FullSolver:
         """Grains per chunk."""
         return max(1024, self.chunk_contacts // (4 * self.config.k))
 
+    def extrapolate(self, old: FullState, new: FullState, c: float) -> FullState:
+        """Jump towards the fixed point along the last step: P* ~ P_new + c (P_new - P_old).
+
+        With one slow mode contracting by mu per iteration, c = mu / (1 - mu) lands on
+        the fixed point (Aitken's extrapolation); the driver measures mu and calls this.
+        Only the law moves; proposal moments and multipliers stay those of ``new``.
+        """
+        from dataclasses import replace
+
+        return replace(new, density=_extrapolate_density(old.density, new.density, c))
+
     def step(self, state: FullState, rng: np.random.Generator,
              estimate: bool = True) -> tuple[FullState, GrainSample, dict]:
         """One application of the map.
@@ -428,6 +439,25 @@ def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
     zz, ll = z[sel], lw[sel]
     zc = zz - zz.mean()
     return float(np.dot(zc, ll - ll.mean()) / np.dot(zc, zc))
+
+
+def _extrapolate_density(old: DensityEstimate, new: DensityEstimate, c: float) -> DensityEstimate:
+    """Geometric (log-space) extrapolation log p_new + c (log p_new - log p_old), on the new grid.
+
+    Positive by construction; each theta row keeps the new estimate's mass on the grid.
+    The tail rate is extrapolated likewise, kept within a factor 2 of the new one.
+    """
+    x_new = new.x_centers * new.scale
+    log_old = np.stack([old.log_pdf(x_new, np.full_like(x_new, th)) for th in new.theta_centers])
+    log_new = new.log_cond - np.log(new.scale)
+    log_ext = log_new + c * (log_new - log_old)
+    log_ext -= special.logsumexp(log_ext, axis=1, keepdims=True) - special.logsumexp(log_new, axis=1, keepdims=True)
+    slope = float(np.clip(new.tail_slope + c * (new.tail_slope - old.tail_slope),
+                          0.5 * new.tail_slope, 2.0 * new.tail_slope))
+    joint = np.exp(log_ext + np.log(new.scale)) * (new.joint.sum(axis=1, keepdims=True) * new.dx)
+    return DensityEstimate(symmetry=new.symmetry, scale=new.scale, x_edges=new.x_edges,
+                           theta_edges=new.theta_edges, log_cond=log_ext + np.log(new.scale), joint=joint,
+                           x_tail=new.x_tail, tail_slope=slope, bandwidth=new.bandwidth, n_eff=new.n_eff)
 
 
 def _mix(old: DensityEstimate, new: DensityEstimate, alpha: float) -> DensityEstimate:

@@ -2,7 +2,8 @@
 
     python -m studies.benchmark --grains 250000 --seed 1
 
-Reports, for each method: seconds from the call of ``solve`` to the iteration
+With ``--plain`` the full solve is repeated without the Aitken acceleration
+of the burn-in (``SolverConfig(accelerate=False)``).  Reports, for each method: seconds from the call of ``solve`` to the iteration
 where convergence was declared, seconds per iteration, and the final
 residual and noise floor; and the full / msa-1 ratio measured in this run.
 Speed is measured here, never asserted in tests.
@@ -24,7 +25,7 @@ def bench(method: str, n: int, seed: int, **kw) -> dict:
     sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
     total = time.perf_counter() - t0
     h = sol.result.history
-    bench.histories[method] = h
+    bench.histories[(method, kw.get("accelerate", True))] = h
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
@@ -39,16 +40,19 @@ def main(argv=None) -> int:
     ap.add_argument("--grains", type=int, default=250_000)
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--k", type=int, default=32)
+    ap.add_argument("--plain", action="store_true", help="also time the full solver without acceleration")
     args = ap.parse_args(argv)
     rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
             bench("full", args.grains, args.seed, k=args.k)]
+    if args.plain:  # the same full solve without the Aitken jumps of the burn-in
+        rows.append(bench("full", args.grains, args.seed, k=args.k, accelerate=False))
     for r in rows:
         print(json.dumps(r))
     ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
     # at equal final residual: the full solver's residual (and lag residual) first at or below the
     # residual msa-1 converged with (its noise floor is higher: one candidate per grain)
     target = rows[0]["final_residual"]
-    h = bench.histories["full"]
+    h = bench.histories[("full", True)]
     r, rl, wall = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time"))
     hit = np.nonzero((r <= target) & (rl <= 1.5 * target))[0]
     t_eq = float(wall[hit[0]]) if hit.size else float("nan")

@@ -317,3 +317,61 @@ def test_thinning_keeps_every_weighted_mean():
     se = t.std() / np.sqrt(20_000 * 8)
     assert abs(np.sum(h.weight * h.t) - np.sum(W * t)) / 20_000 < 4 * se
     assert np.all((h.s >= st.s_lo[:, None]) & (h.s <= st.s_hi[:, None]))
+
+
+# -- Aitken acceleration of the burn-in -----------------------------------------------------
+def test_aitken_factor_on_a_geometric_residual():
+    """Residuals floor + A mu^i: the factor is mu / (1 - mu) exactly; none near the floor,
+    none when the rates disagree, none until three residuals after a jump are clean."""
+    from edwards_full.fixedpoint import aitken_factor
+
+    mu, fl = 0.8, 0.002
+    r = [float("nan")] + [fl + 0.1 * mu ** i for i in range(1, 6)]
+    f = [fl] * len(r)
+    assert aitken_factor(r[:4], f[:4], [0.0] * 3) == pytest.approx(mu / (1 - mu))
+    assert aitken_factor(r[:3], f[:3], [0.0] * 2) == 0.0  # only one ratio yet
+    assert aitken_factor(r[:5], f[:5], [0.0, 0.0, 4.0, 0.0]) == 0.0  # jump after iteration 2
+    near = [float("nan"), 3.0 * fl, 2.8 * fl, 2.6 * fl]
+    assert aitken_factor(near, f[:4], [0.0] * 3) == 0.0  # below 3 x floor: noise, no jump
+    zigzag = [float("nan"), 0.1, 0.08, 0.05]  # ratios 0.8, 0.62
+    assert aitken_factor(zigzag, [1e-4] * 4, [0.0] * 3) == 0.0
+    assert aitken_factor([float("nan"), 0.1, 0.099, 0.098], [1e-4] * 4, [0.0] * 3) == 0.0  # mu > 0.95
+
+
+def test_extrapolated_density_on_exponentials():
+    """log-space extrapolation of Exp(1.25) -> Exp(1.0) by c = 2 is Exp(0.5) in the interior
+    (exact up to rounding: the log densities are linear), row mass kept, tail rate clipped."""
+    from edwards_full.density import DensityEstimate
+    from edwards_full.full import _extrapolate_density
+    from edwards_full.scene import Symmetry
+
+    x_edges = np.linspace(0.0, 10.0, 201)
+    xc = 0.5 * (x_edges[1:] + x_edges[:-1])
+    th = np.linspace(0.0, np.pi / 4, 3)
+
+    def dens(rate):
+        lc = np.tile(np.log(rate) - rate * xc, (2, 1))
+        return DensityEstimate(Symmetry("quarter-mirror"), 1.0, x_edges, th, lc, np.exp(lc) / 2 / (np.pi / 4),
+                               9.0, rate, (0.05, 0.1), 1e5)
+
+    ext = _extrapolate_density(dens(1.25), dens(1.0), 2.0)
+    slope = np.diff(ext.log_cond[:, 10:150], axis=1) / np.diff(xc[10:150])
+    assert np.allclose(slope, -0.5, atol=1e-9)
+    assert np.allclose(np.exp(ext.log_cond).sum(axis=1), np.exp(dens(1.0).log_cond).sum(axis=1))
+    assert ext.tail_slope == pytest.approx(0.5)  # 1 + 2 (1 - 1.25) = 0.5, at the clip 0.5 x new
+
+
+def test_acceleration_keeps_the_fixed_point():
+    """Same seed, accelerate on and off (20 000 grains): the converged P_f agree within
+    4 x the noise floor (as the fixed-point test above: the floor is the L1 noise of one
+    iteration's P_f; the pooled laws are less noisy), and the accelerated run jumps at
+    least once and needs no more iterations."""
+    base = dict(method="full", n_grains=20_000, max_iter=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        a = solve(Scene(), SolverConfig(**base, accelerate=True), seed=5)
+        b = solve(Scene(), SolverConfig(**base, accelerate=False), seed=5)
+    assert a.converged and b.converged
+    assert max(a.result.history["extrapolation"]) > 0 and max(b.result.history["extrapolation"]) == 0
+    assert a.result.converged_at <= b.result.converged_at
+    assert l1(pf_histogram(a.sample), pf_histogram(b.sample)) < 4 * max(floor(a), floor(b))
