@@ -307,14 +307,31 @@ class ContactBinner:
         if not self.one_d:
             r = self.rows(np.asarray(theta_red).ravel()) if rows is None else np.asarray(rows).ravel()
             ix += r * (self.grid.n_x + 1)
-        self.hist += np.bincount(ix, weights=w, minlength=self.hist.size)
-        self.w_sum += float(w.sum())
-        self.w2_sum += float(np.dot(w, w))
-        if self._spread_n < self.spread_cap:  # enough of a sample for the bandwidth rule
-            take = slice(0, None, max(1, F.size // self.spread_cap))
-            th = None if self.one_d else np.asarray(theta_red, dtype=float).ravel()[take]
-            self._spread.append((x[take], th, w[take]))
-            self._spread_n += x[take].size
+        self.add_counts(np.bincount(ix, weights=w, minlength=self.hist.size), float(w.sum()), float(np.dot(w, w)))
+        self.add_spread(F, w, theta_red)
+
+    @property
+    def wants_spread(self) -> bool:
+        """True until enough contacts are kept for the bandwidth rule."""
+        return self._spread_n < self.spread_cap
+
+    def add_counts(self, hist: np.ndarray, w_sum: float, w2_sum: float) -> None:
+        """Add a histogram binned elsewhere (the compiled kernels), with its sums of w and w^2."""
+        self.hist += hist
+        self.w_sum += w_sum
+        self.w2_sum += w2_sum
+
+    def add_spread(self, F: np.ndarray, w: np.ndarray, theta_red: np.ndarray | None = None) -> None:
+        """Keep a strided subsample of one chunk for the bandwidth rule (while :attr:`wants_spread`)."""
+        if not self.wants_spread:
+            return
+        F = np.asarray(F, dtype=float).ravel()
+        w = np.asarray(w, dtype=float).ravel()
+        take = slice(0, None, max(1, F.size // self.spread_cap))
+        th = None if self.one_d else np.asarray(theta_red, dtype=float).ravel()[take]
+        x = F[take] * (1.0 / self.scale)
+        self._spread.append((x, th, w[take]))
+        self._spread_n += x.size
 
     @property
     def n_eff(self) -> float:

@@ -36,6 +36,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from . import _kernels
 from .population import GrainSample
 
 __all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure", "StressTargetWarning",
@@ -90,6 +91,13 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = N
     if chunk is None:  # about 4 MB of temporaries, as in the full solver's step
         chunk = max(1024, (1 << 19) // (4 * sample.k))
     st, s, t, W = sample.statics, sample.s, sample.t, sample.weight
+    if _kernels.enabled():
+        sums = np.zeros(_kernels.BLOCKS)
+        _kernels.weighted_force_sums(s, t, W, st.c, st.d, sums)
+        mean = float(sums.sum()) / (4.0 * float(W.sum()))
+        blocks = np.zeros((_kernels.BLOCKS, 2, n_bins + 1))
+        _kernels.pf_halves(s, t, W, st.c, st.d, inv / mean, n_bins, blocks)
+        return _halves_to_laws(blocks.sum(axis=0), edges)
     sumF = 0.0
     for c in range(0, sample.n, chunk):
         sl = slice(c, c + chunk)
@@ -105,6 +113,12 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = N
         parity = (np.arange(sl.start, sl.start + F.shape[0]) % 2)[:, None, None]
         hist += np.bincount((ix + parity * (n_bins + 1)).ravel(), weights=w.ravel(),
                             minlength=2 * (n_bins + 1)).reshape(2, n_bins + 1)
+    return _halves_to_laws(hist, edges)
+
+
+def _halves_to_laws(hist: np.ndarray, edges: np.ndarray):
+    """(P_f, P_f of the even grains, of the odd grains) from their histograms, shape (2, n_bins + 1)."""
+    n_bins = edges.size - 1
     width = np.diff(edges)
     halves = hist[:, :n_bins] / (hist.sum(axis=1, keepdims=True) * width)
     full = hist.sum(axis=0)[:n_bins] / (hist.sum() * width)

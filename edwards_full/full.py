@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import special
 
+from . import _kernels
 from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density, kish_ess
 from .population import GrainSample, jackknife_weights, normalise_log_weights
@@ -139,6 +140,7 @@ class FullSolver:
         if not ok.all():
             raise SceneError(f"{(~ok).sum()} grains have no stable interval; the full solver needs every grain stable")
         self._theta_red = sym.reduce(statics.theta)  # (n, 4)
+        self._width = statics.width  # (n,): a property, computed once here
         self._rows = None
 
     # -- state -------------------------------------------------------------------
@@ -279,17 +281,22 @@ class FullSolver:
         dens = state.density
         if self._rows is None:  # the grid is fixed by config and symmetry; angles never change
             self._rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
+            self._rows2 = np.ascontiguousarray(self._rows[:, 0, :])  # (n, 4), for the kernels
         # pass 1: candidates and their log weights, chunk by chunk
         s = np.empty((n, k))
         t = np.empty((n, k))
         G = np.empty((n, k))
         logw = np.empty((n, k))
+        fused = self._fused_pass1(state, rng)
         for c in range(0, n, self.chunk):
             sl = slice(c, min(c + self.chunk, n))
             m = sl.stop - sl.start
+            if fused is not None:  # the same draws in the same order, then one compiled pass
+                fused(sl, s[sl], t[sl], G[sl], logw[sl])
+                continue
             # stratified s: each candidate is marginally uniform on the stable interval
             u = (np.arange(k)[None, :] + rng.random((m, k))) / k
-            s_c = st.s_lo[sl, None] + u * st.width[sl, None]
+            s_c = st.s_lo[sl, None] + u * self._width[sl, None]
             g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])  # forces per unit t
             G_c = g.sum(axis=-1)
             t_c, logq = self._propose_t(state, G_c, rng, s_c)
@@ -298,9 +305,9 @@ class FullSolver:
             s[sl], t[sl], G[sl] = s_c, t_c, G_c
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
-        w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
         lam = state.lam
         if self.control == "tilt":
+            w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
             if not self.hybrid:
                 lam = self._solve_lambda(lam, logw, w_x, w_y)
             else:
@@ -308,34 +315,64 @@ class FullSolver:
                 # over k candidates per grain would need |lambda| far beyond what k draws resolve
                 lam = self._solve_anisotropy(lam, logw, w_x, w_y)
             logw -= lam[0] * w_x + lam[1] * w_y
-        W, ess = self.normalise(logw)
+        fused_weights = _kernels.enabled() and type(self).normalise is FullSolver.normalise
+        if fused_weights:
+            W, ess = np.empty_like(logw), np.empty(n)
+            _kernels.normalise_rows(logw, W, ess)
+        else:
+            W, ess = self.normalise(logw)
         diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()),
                     ess_global=float(kish_ess(W) / (n * k)),
                     tail_log_weight_slope=_tail_slope(logw, t * G * (0.5 * dens.tail_slope / dens.scale)),
                     tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]),
                     tilt_reached=float(getattr(self, "tilt_reached", True)))
         if cfg.weights == "jackknife":
-            W = jackknife_weights(W)
+            if fused_weights:
+                _kernels.jackknife_rows(W)
+            else:
+                W = jackknife_weights(W)
             diag["negative_weight_fraction"] = float(np.mean(W < 0))
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
+        if _kernels.enabled():  # sums W t, W t^2, W u, W u^2 (u = t G) in one pass
+            mom = np.zeros((_kernels.BLOCKS, 4))
+            _kernels.weighted_moments(W, t, G, mom)
+            mom = mom.sum(axis=0) / n
+        else:
+            u = t * G
+            mom = np.array([np.sum(W * t), np.sum(W * t * t), np.sum(W * u), np.sum(W * u * u)]) / n
         if self.control == "rescale" or self.hybrid:
-            growth = float(np.sum(W * t) / n / self.target.sum())
+            growth = float(mom[0] / self.target.sum())
             t /= growth
+            mom /= [growth, growth ** 2, growth, growth ** 2]
             diag["growth"] = growth
         sample = GrainSample(st, s, t, W)
         if not estimate:
             return state, sample, diag
         # pass 2: bin the weighted contacts of every candidate
-        mean_F = float(np.sum(W * t * G) / (4 * n))
+        mean_F = float(mom[2] / 4)
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         for c in range(0, n, self.chunk):
             sl = slice(c, min(c + self.chunk, n))
+            if _kernels.enabled() and not binner.wants_spread:
+                break  # the compiled pass below bins every contact
             g = 0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :])
             shape = g.shape
-            binner.add(t[sl, :, None] * g, np.broadcast_to(W[sl, :, None], shape),
-                       np.broadcast_to(self._theta_red[sl, None, :], shape),
-                       np.broadcast_to(self._rows[sl], shape))
+            F_c, w_c = t[sl, :, None] * g, np.broadcast_to(W[sl, :, None], shape)
+            th_c = np.broadcast_to(self._theta_red[sl, None, :], shape)
+            if _kernels.enabled():
+                binner.add_spread(F_c, w_c, th_c)
+            else:
+                binner.add(F_c, w_c, th_c, np.broadcast_to(self._rows[sl], shape))
+        if _kernels.enabled():
+            rows = self._rows2 if binner.n_th > 1 else np.zeros_like(self._rows2)
+            hist = np.zeros((_kernels.BLOCKS, binner.hist.size))
+            sums = np.zeros((_kernels.BLOCKS, 2))
+            _kernels.bin_contacts(s, t, W, st.c, st.d, rows, 1.0 / binner.scale, 1.0 / binner.x_edges[1],
+                                  cfg.grid.n_x, hist, sums)
+            if not np.all(np.isfinite(sums)):  # a NaN weight or force anywhere reaches these sums
+                raise FloatingPointError("non-finite force or weight passed to the density estimate")
+            binner.add_counts(hist.sum(axis=0), float(sums[:, 0].sum()), float(sums[:, 1].sum()))
         if cfg.density_path == "exact":  # reference path: scikit-learn on every contact (small n only)
             Fc = (t[..., None] * st.ray(s)).ravel()
             shape = (n, k, 4)
@@ -347,12 +384,43 @@ class FullSolver:
             new_dens = binner.finish(cfg.bandwidth_factor)
         if cfg.damping < 1.0:
             new_dens = _mix(dens, new_dens, cfg.damping)
-        tm = float(np.sum(W * t) / n)
-        tv = float(np.sum(W * (t - tm) ** 2) / n)
-        u = t * G
-        um = float(np.sum(W * u) / n)
-        uv = float(np.sum(W * (u - um) ** 2) / n)
+        # moments of t and of the ray load u about the mean (weights sum to 1 per grain)
+        tm, um = float(mom[0]), float(mom[2])
+        tv, uv = float(mom[1] - tm * tm), float(mom[3] - um * um)
         return FullState(new_dens, lam, tm, tv, um, uv), sample, diag
+
+    def _fused_pass1(self, state: FullState, rng: np.random.Generator):
+        """The compiled pass 1 for this state, or None where the numpy path must run.
+
+        The kernel covers the default proposal (``mixture`` with its fitted moments) without
+        a tilt.  The returned ``run(sl, s, t, G, logw)`` fills one chunk's rows; it draws the
+        same random numbers as the numpy path (stratification, then :meth:`_propose_mixture`),
+        in the same order.
+        """
+        cfg = self.config
+        if not (_kernels.enabled() and cfg.proposal == "mixture" and np.isfinite(state.u_mean)
+                and state.u_var > 0 and not np.any(state.lam)):
+            return None
+        st, dens, k = self.statics, state.density, cfg.k
+        a1 = state.u_mean ** 2 / state.u_var
+        b1 = a1 / state.u_mean
+        a2, b2 = 2.0, cfg.tail_safety * 0.5 * dens.tail_slope / dens.scale
+        eps = self.mixture_defensive
+        consts = (b1, b2, a1, a2, float(np.log1p(-eps)), float(np.log(eps)), float(special.gammaln(a1)),
+                  float(special.gammaln(a2)), dens._flat)
+        lookup = (dens.log_cond.shape[1], 1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]),
+                  float(dens.tail_slope), 1.0 / dens.scale, float(np.log(dens.scale)), float(self.upsilon_power))
+
+        def run(sl: slice, s_out, t_out, G_out, logw_out) -> None:
+            m = sl.stop - sl.start
+            r_strat = rng.random((m, k))
+            heavy = rng.random((m, k)) < eps
+            ug = rng.gamma(a1, 1.0, (m, k))
+            ug[heavy] = rng.gamma(a2, 1.0, int(heavy.sum()))
+            _kernels.mixture_candidates(st.s_lo[sl], self._width[sl], st.c[sl], st.d[sl], r_strat, ug, heavy,
+                                        *consts, self._rows2[sl], *lookup, s_out, t_out, G_out, logw_out)
+
+        return run
 
     @staticmethod
     def normalise(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -432,7 +500,8 @@ def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
     with a lighter one it grows (slope > 0) and the weights' variance is unbounded.
     """
     z, lw = z.ravel(), logw.ravel()
-    cut = np.quantile(z, q)
+    # the cut from every 8th value: a diagnostic needs no exact quantile of 10^7 numbers
+    cut = np.quantile(z[::8] if z.size > 80_000 else z, q)
     sel = z >= cut
     if sel.sum() < 20:
         return float("nan")

@@ -3,7 +3,10 @@
     python -m studies.benchmark --grains 250000 --seed 1
 
 With ``--plain`` the full solve is repeated without the Aitken acceleration
-of the burn-in (``SolverConfig(accelerate=False)``).  Reports, for each method: seconds from the call of ``solve`` to the iteration
+of the burn-in (``SolverConfig(accelerate=False)``), with ``--numpy`` on the
+numpy path (no numba kernels; without numba installed every run is).  The
+kernels are compiled by a tiny warm-up solve first, so compilation is not
+timed.  Reports, for each method: seconds from the call of ``solve`` to the iteration
 where convergence was declared, seconds per iteration, and the final
 residual and noise floor; and the full / msa-1 ratio measured in this run.
 Speed is measured here, never asserted in tests.
@@ -14,18 +17,24 @@ import argparse
 import json
 import sys
 import time
+import warnings
 
 import numpy as np
 
-from edwards_full import Scene, SolverConfig, solve
+from edwards_full import Scene, SolverConfig, _kernels, solve
 
 
-def bench(method: str, n: int, seed: int, **kw) -> dict:
-    t0 = time.perf_counter()
-    sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
-    total = time.perf_counter() - t0
+def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
+    _kernels.ENABLED = kernels and _kernels.AVAILABLE
+    try:
+        t0 = time.perf_counter()
+        sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
+        total = time.perf_counter() - t0
+    finally:
+        _kernels.ENABLED = _kernels.AVAILABLE
     h = sol.result.history
-    bench.histories[(method, kw.get("accelerate", True))] = h
+    bench.histories[(method, kw.get("accelerate", True), kernels)] = h
+    kw = {**kw, "kernels": bool(kernels and _kernels.AVAILABLE)}
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
@@ -41,24 +50,38 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--plain", action="store_true", help="also time the full solver without acceleration")
+    ap.add_argument("--numpy", action="store_true", help="also time the full solver without the numba kernels")
+    ap.add_argument("--jsonl", default=None, help="append the rows to this file")
     args = ap.parse_args(argv)
+    with warnings.catch_warnings():  # warm-up: compile the kernels (cached afterwards) outside the timing
+        warnings.simplefilter("ignore")
+        solve(Scene(), SolverConfig(method="full", n_grains=500, max_iter=2, min_iter=1), seed=0)
     rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
             bench("full", args.grains, args.seed, k=args.k)]
     if args.plain:  # the same full solve without the Aitken jumps of the burn-in
         rows.append(bench("full", args.grains, args.seed, k=args.k, accelerate=False))
-    for r in rows:
-        print(json.dumps(r))
+    if args.numpy:  # the same full solve on the numpy path (no compiled kernels)
+        rows.append(bench("full", args.grains, args.seed, kernels=False, k=args.k))
     ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
     # at equal final residual: the full solver's residual (and lag residual) first at or below the
     # residual msa-1 converged with (its noise floor is higher: one candidate per grain)
     target = rows[0]["final_residual"]
-    h = bench.histories[("full", True)]
+    h = bench.histories[("full", True, True)]
     r, rl, wall = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time"))
     hit = np.nonzero((r <= target) & (rl <= 1.5 * target))[0]
     t_eq = float(wall[hit[0]]) if hit.size else float("nan")
-    print(json.dumps({"full_over_msa1_time_ratio_to_own_convergence": ratio,
-                      "msa1_final_residual": target, "full_seconds_to_that_residual": t_eq,
-                      "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}))
+    summary = {"full_over_msa1_time_ratio_to_own_convergence": ratio,
+               "msa1_final_residual": target, "full_seconds_to_that_residual": t_eq,
+               "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}
+    for extra in rows[3:]:  # the variants against the default full solve, same run
+        tag = "plain" if extra.get("accelerate") is False else "numpy"
+        summary[f"full_{tag}_over_default_time_ratio"] = (extra["seconds_to_convergence"]
+                                                          / rows[2]["seconds_to_convergence"])
+    lines = [json.dumps(r) for r in rows + [summary]]
+    print("\n".join(lines))
+    if args.jsonl:
+        with open(args.jsonl, "a") as fh:
+            fh.write("\n".join(lines) + "\n")
     return 0
 
 
