@@ -49,11 +49,12 @@ else:  # pragma: no cover
 @_jit
 def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, log1m_eps, log_eps,
                        lgam_a1, lgam_a2, flat, rows, n_x, inv_sdx, x_last, tail_slope, inv_scale, log_scale,
-                       power, s_out, t_out, G_out, logw_out):  # pragma: no cover - compiled
+                       power, strata, s_out, t_out, G_out, logw_out):  # pragma: no cover - compiled
     """Pass 1 of :meth:`FullSolver.step` for the ``mixture`` proposal without tilt, in place.
 
     Shapes: ``s_lo, width`` (n,); ``c, d, rows`` (n, 4); ``r_strat, ug, heavy`` and the
-    outputs (n, k).  ``ug`` holds the raw Gamma(a1, 1) draws, Gamma(a2, 1) where ``heavy``.
+    outputs (n, k).  ``strata`` = k stratifies s over the stable interval, 1 draws it uniform.
+    ``ug`` holds the raw Gamma(a1, 1) draws, Gamma(a2, 1) where ``heavy``.
     """
     n, k = r_strat.shape
     la1b1 = a1 * math.log(b1)
@@ -61,7 +62,7 @@ def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, lo
     last = n_x - 1.000001
     for i in prange(n):
         for j in range(k):
-            s = s_lo[i] + ((j + r_strat[i, j]) / k) * width[i]
+            s = s_lo[i] + (((j % strata) + r_strat[i, j]) / strata) * width[i]
             g0 = 0.5 * (c[i, 0] + s * d[i, 0])
             g1 = 0.5 * (c[i, 1] + s * d[i, 1])
             g2 = 0.5 * (c[i, 2] + s * d[i, 2])

@@ -31,13 +31,11 @@ class SolverConfig:
     n_grains : int
         Grains in the population (>= 1).
     k : int
-        Candidate loads per grain per iteration (full solver); 32 by default: the
-        jackknife-corrected fixed point still moves by about 0.01 in P_f(0) from k = 16
-        to 32, and studies/speed_accuracy.py finds k = 32 on 10^4 grains the cheapest way
-        to L1(P_f) <= 0.01 (README, "bias in k").
+        Candidate loads per grain per iteration (full solver); 32 by default: with
+        jackknife weights and independent s its P_f is within the seed spread of k = 128
+        at 250 000 grains (L1 0.0008 against 0.0012; studies/k_bias.py, README "bias in k").
     proposal : {"ray-gamma", "mixture", "gamma", "light-tail"}
-        Proposal of the candidates' t (s is stratified uniform on the grain's
-        stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
+        Proposal of the candidates' t (s is uniform on the grain's stable interval).  ``ray-gamma``: Gamma(2) along each candidate's ray,
         rate set from the current force tail times ``tail_safety`` (< 1 gives
         a heavier tail than the target); ``mixture``: the ray load
         u = t sum g from a Gamma law fitted to the last iteration's weighted u,
@@ -68,6 +66,11 @@ class SolverConfig:
     density_path : {"binned", "exact"}
     damping : float
         In (0, 1]: weight of the new density estimate (1 = no damping).
+    stratify : bool
+        Candidates' s stratified on the stable interval (one per k-th of it) rather than
+        independent uniform draws.  Off by default: the jackknife correction assumes
+        independent candidates, and with stratified s it over-corrects, leaving a bias
+        of order 1/k (P_f(0) 0.279 against 0.288 at k = 32; data/k_bias_stratified.md).
     accelerate : bool
         Aitken extrapolation during burn-in (solvers that support it: ``full``): when the
         residual contracts at a steady rate mu well above the noise floor, jump along the
@@ -100,6 +103,7 @@ class SolverConfig:
     density_path: str = "binned"
     damping: float = 1.0
     accelerate: bool = True
+    stratify: bool = False
     start: str = "exponential"
     max_iter: int = 80
     min_iter: int = 6
@@ -131,6 +135,7 @@ class SolverConfig:
         need(self.bandwidth_factor > 0, f"bandwidth factor must be positive, got {self.bandwidth_factor}")
         need(self.density_path in ("binned", "exact"), f"unknown density path {self.density_path!r}")
         need(0 < self.damping <= 1, f"damping must lie in (0, 1], got {self.damping}")
+        need(isinstance(self.stratify, bool), f"stratify must be True or False, got {self.stratify!r}")
         need(isinstance(self.accelerate, bool), f"accelerate must be True or False, got {self.accelerate!r}")
         need(self.start in START_LAWS, f"unknown start law {self.start!r}; choose one of {', '.join(START_LAWS)}")
         need(self.max_iter >= 1 and self.min_iter >= 1 and self.max_iter >= self.min_iter,

@@ -6,8 +6,10 @@ a grain with fixed angles θ has the load law
     p(w | θ) ∝ Π_β P_Fθ(F_β(w, θ), θ_β)^{1/2} Ψ(w, θ) e^{-λ·w}
 
 (θ-only factors such as 1/|det A(θ)| cancel under the exact protocol).  Each
-iteration gives every grain ``k`` candidate loads: s stratified uniform on the
-grain's stable interval and t from a proposal with a known density; the
+iteration gives every grain ``k`` candidate loads: s uniform on the grain's
+stable interval (independent draws, which the jackknife correction of the
+weights assumes; ``stratify`` stratifies them) and t from a proposal with a
+known density; the
 weights
 
     Π_β P(F_β | θ_β)^{1/2} · (t/2) / q(t | s)     (Jacobian d w_x d w_y = (t/2) ds dt)
@@ -108,14 +110,14 @@ class FullSolver:
         if config.k < 2:
             raise SceneError(f"k = {config.k}: with one candidate per grain the self-normalised weight is "
                              "identically 1, so the structure factor drops out and the result is the "
-                             "proposal itself; use k >= 2 (default 8)")
+                             "proposal itself; use k >= 2 (default 32)")
         if config.k < 8:
             import warnings
 
             warnings.warn(KBiasWarning(
                 f"k = {config.k} candidates per grain: the self-normalised weights' ratio bias moves the fixed "
-                "point (measured on the paper's scene: P_f(0) off by 0.03 at k = 4, 0.01 at k = 16); "
-                "use k >= 16"), stacklevel=3)
+                "point (measured on the paper's scene at 250 000 grains: L1(P_f) 0.008 from k = 128 at "
+                "k = 4, 0.003 at k = 8, against a seed spread of 0.002); use k >= 16"), stacklevel=3)
         if scene.protocol != "exact":
             raise SceneError("the full solver keeps every grain's angles from the scene's fabric: "
                              "use the exact protocol (the paper protocol applies to the MSTE)")
@@ -294,8 +296,8 @@ class FullSolver:
             if fused is not None:  # the same draws in the same order, then one compiled pass
                 fused(sl, s[sl], t[sl], G[sl], logw[sl])
                 continue
-            # stratified s: each candidate is marginally uniform on the stable interval
-            u = (np.arange(k)[None, :] + rng.random((m, k))) / k
+            # s uniform on the stable interval (stratified: one candidate per k-th of it)
+            u = (np.arange(k)[None, :] + rng.random((m, k))) / k if cfg.stratify else rng.random((m, k))
             s_c = st.s_lo[sl, None] + u * self._width[sl, None]
             g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])  # forces per unit t
             G_c = g.sum(axis=-1)
@@ -402,6 +404,7 @@ class FullSolver:
                 and state.u_var > 0 and not np.any(state.lam)):
             return None
         st, dens, k = self.statics, state.density, cfg.k
+        strata = k if cfg.stratify else 1  # s = s_lo + ((j mod strata) + r) / strata * width
         a1 = state.u_mean ** 2 / state.u_var
         b1 = a1 / state.u_mean
         a2, b2 = 2.0, cfg.tail_safety * 0.5 * dens.tail_slope / dens.scale
@@ -418,7 +421,7 @@ class FullSolver:
             ug = rng.gamma(a1, 1.0, (m, k))
             ug[heavy] = rng.gamma(a2, 1.0, int(heavy.sum()))
             _kernels.mixture_candidates(st.s_lo[sl], self._width[sl], st.c[sl], st.d[sl], r_strat, ug, heavy,
-                                        *consts, self._rows2[sl], *lookup, s_out, t_out, G_out, logw_out)
+                                        *consts, self._rows2[sl], *lookup, strata, s_out, t_out, G_out, logw_out)
 
         return run
 

@@ -65,12 +65,13 @@ def sweep_points(quick: bool):
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 4), ("full", 8)]
         bws = [1.0]
     else:
-        grains = [1000, 10_000, 100_000]
+        grains = [1000, 10_000, 100_000, 1_000_000]
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 2), ("full", 4), ("full", 8), ("full", 16), ("full", 32)]
         bws = [0.5, 1.0, 2.0]
+    bw_grains = 3000 if quick else 100_000
     for (method, k), n, bw in itertools.product(methods, grains, bws):
-        if bw != 1.0 and n != grains[-1]:
-            continue  # the bandwidth rule is swept at the largest N only
+        if bw != 1.0 and n != bw_grains:
+            continue  # the bandwidth rule is swept at one N only
         yield method, k, n, "binned", bw
     # the density path matters to the full solver only (the MSTE never estimates a density while it
     # iterates); the exact (scikit-learn) path is affordable on a coarse grid at a few hundred grains

@@ -27,21 +27,21 @@ SCENES = {
 }
 
 
-def _one_step(scene, enabled, monkeypatch, n=6000, k=16):
+def _one_step(scene, enabled, monkeypatch, n=6000, k=16, stratify=False):
     monkeypatch.setattr(_kernels, "ENABLED", enabled)
     rng = np.random.default_rng(3)
     st = solve_grains(sample_fabric(scene.fabric, n, rng))
-    solver = FullSolver(scene, SolverConfig(method="full", n_grains=n, k=k), st)
+    solver = FullSolver(scene, SolverConfig(method="full", n_grains=n, k=k, stratify=stratify), st)
     state = solver.initial_state("exponential", rng)
     state, _, _ = solver.step(state, rng)  # the second step uses the fitted mixture (the fused pass 1)
     new, sample, diag = solver.step(state, rng)
     return new, sample, diag, _pf_and_halves(sample, residual_grid())
 
 
-@pytest.mark.parametrize("name", list(SCENES))
-def test_kernels_match_the_numpy_path(name, monkeypatch):
-    a = _one_step(SCENES[name], True, monkeypatch)
-    b = _one_step(SCENES[name], False, monkeypatch)
+@pytest.mark.parametrize("name,stratify", [(name, False) for name in SCENES] + [("quartered", True)])
+def test_kernels_match_the_numpy_path(name, stratify, monkeypatch):
+    a = _one_step(SCENES[name], True, monkeypatch, stratify=stratify)
+    b = _one_step(SCENES[name], False, monkeypatch, stratify=stratify)
     for attr in ("s", "t", "weight"):
         np.testing.assert_allclose(getattr(a[1], attr), getattr(b[1], attr), rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(a[0].density.log_cond, b[0].density.log_cond, rtol=1e-12, atol=1e-12)

@@ -375,3 +375,24 @@ def test_acceleration_keeps_the_fixed_point():
     assert max(a.result.history["extrapolation"]) > 0 and max(b.result.history["extrapolation"]) == 0
     assert a.result.converged_at <= b.result.converged_at
     assert l1(pf_histogram(a.sample), pf_histogram(b.sample)) < 4 * max(floor(a), floor(b))
+
+
+def test_jackknife_needs_independent_candidates():
+    """The jackknife removes the 1/k ratio bias only for independent candidates (the default):
+    at 20 000 grains P_f(0) at k = 4 and k = 16 agree within 5 noise SDs, while stratified s at
+    k = 4 (whose jackknife over-corrects) lies more than 10 SDs away.  The SD of P_f(0)
+    (first 0.05-wide bin of the pooled histogram) is taken as the Poisson error
+    sqrt(P_f(0) / (0.05 n_eff)), n_eff = 4 contacts x 4 pooled iterations x 20 000 grains x the
+    ESS (0.9): about 0.0045, above the measured seed SD (0.0003 to 0.0007 at 250 000 grains,
+    so 0.001 to 0.0025 at 20 000: data/k_bias.md).  Stratified k = 4 measured 0.085 away."""
+    base = dict(method="full", n_grains=20_000)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        iid4 = solve(Scene(), SolverConfig(**base, k=4), seed=2)
+        iid16 = solve(Scene(), SolverConfig(**base, k=16), seed=2)
+        strat4 = solve(Scene(), SolverConfig(**base, k=4, stratify=True), seed=2)
+    p = {name: float(pf_histogram(sol.sample)[0]) for name, sol in
+         (("iid4", iid4), ("iid16", iid16), ("strat4", strat4))}
+    sd = np.sqrt(p["iid16"] / (0.05 * 4 * 4 * 20_000 * 0.9))
+    assert abs(p["iid4"] - p["iid16"]) < 5 * sd, (p, sd)
+    assert abs(p["strat4"] - p["iid16"]) > 10 * sd, (p, sd)

@@ -42,3 +42,17 @@ def test_speed_accuracy_quick_writes_the_pareto_data(tmp_path):
     n, e = ds.n_grains.values[m], ds.L1_Pf.values[m]
     assert e[np.argmax(n)] < e[np.argmin(n)]
     assert (tmp_path / "figs" / "pareto.png").exists()
+
+
+def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
+    """The k sweep's bookkeeping: zero distance of the largest k to itself, a positive seed spread,
+    every solve converged."""
+    from studies import k_bias
+
+    out = tmp_path / "k.nc"
+    assert k_bias.main(["--quick", "--out", str(out)]) == 0
+    ds = xr.open_dataset(out)
+    assert list(ds.k.values) == [4, 16]
+    assert np.all(ds.L1_to_largest_k.sel(k=16).values == 0)
+    assert np.all(ds.L1_seed_to_seed.values > 0)
+    assert np.all(ds.converged.values == 1)

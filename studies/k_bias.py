@@ -1,0 +1,117 @@
+"""Bias in k: the full solution against the number of candidates per grain, beside the seed spread.
+
+    python -m studies.k_bias --grains 250000 --seeds 2 --out data/k_bias.nc [--markdown data/k_bias.md]
+
+Self-normalised weights over k candidates carry a ratio bias of order 1/k
+(order 1/k^2 after the jackknife correction of the default weights), and the
+fixed point amplifies it.  For k in ``--ks`` and each seed this solves the
+paper's scene in full and records P_f(0), the tail decay, the mean per-grain
+and the global ESS, and the L1 distance of P_f to the largest k of the same
+seed; the seed-to-seed L1 distance at each k is the yardstick (``--seeds`` >= 2).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import numpy as np
+import xarray as xr
+
+from edwards_full import Scene, SolverConfig, solve
+from edwards_full.fixedpoint import pf_histogram
+
+EDGES = np.linspace(0.0, 8.0, 161)
+
+
+def _l1(p, q) -> float:
+    return float(np.sum(np.abs(p - q) * np.diff(EDGES)))
+
+
+def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", stratify: bool = False,
+        progress=print) -> xr.Dataset:
+    if len(seeds) < 2:
+        raise ValueError("need at least two seeds for the seed-to-seed spread")
+    shape = (len(ks), len(seeds))
+    out = {name: np.full(shape, np.nan) for name in ("P_f0", "tail_decay", "ess", "ess_global", "seconds",
+                                                       "iterations", "converged", "L1_to_largest_k")}
+    pfs = np.zeros(shape + (EDGES.size - 1,))
+    for i, k in enumerate(ks):
+        for j, seed in enumerate(seeds):
+            t0 = time.perf_counter()
+            cfg = SolverConfig(method="full", n_grains=n, k=k, weights=weights, stratify=stratify)
+            sol = solve(Scene(), cfg, seed=seed)
+            ds, h = sol.dataset, sol.result.history
+            pfs[i, j] = pf_histogram(sol.sample, EDGES)
+            out["P_f0"][i, j] = float(ds.P_f[0])
+            out["tail_decay"][i, j] = float(ds.fit_tail_decay)
+            out["ess"][i, j] = float(np.mean(h["ess"][-4:]))
+            out["ess_global"][i, j] = float(np.mean(h["ess_global"][-4:]))
+            out["seconds"][i, j] = time.perf_counter() - t0
+            out["iterations"][i, j] = len(h["residual"])
+            out["converged"][i, j] = float(sol.converged)
+            progress(f"k = {k:4d} seed {seed}: P_f(0) {out['P_f0'][i, j]:.4f}  tail {out['tail_decay'][i, j]:.4f}"
+                     f"  ESS {out['ess'][i, j]:.3f}  ({out['seconds'][i, j]:.0f} s)")
+    out["L1_to_largest_k"] = np.array([[_l1(pfs[i, j], pfs[-1, j]) for j in range(len(seeds))]
+                                       for i in range(len(ks))])
+    seed_l1 = np.array([np.mean([_l1(pfs[i, a], pfs[i, b]) for a in range(len(seeds))
+                                 for b in range(a + 1, len(seeds))]) for i in range(len(ks))])
+    data = {name: (("k", "seed"), v) for name, v in out.items()}
+    data["P_f"] = (("k", "seed", "f"), pfs)
+    data["L1_seed_to_seed"] = (("k",), seed_l1)
+    # seed spread of a one-seed value: the sample SD over seeds (2 seeds: |a - b| / sqrt 2)
+    data["P_f0_seed_sd"] = (("k",), np.std(out["P_f0"], axis=1, ddof=1))
+    data["tail_decay_seed_sd"] = (("k",), np.std(out["tail_decay"], axis=1, ddof=1))
+    ds = xr.Dataset(data, coords={"k": ks, "seed": seeds, "f": 0.5 * (EDGES[1:] + EDGES[:-1])})
+    ds.attrs.update(title="bias in k of the full solver (paper's scene)", n_grains=n, weights=weights,
+                    stratify=int(stratify),
+                    source="studies/k_bias.py", pf_grid="histogram of f = F/<F>, bins of 0.05 on [0, 8]")
+    return ds
+
+
+def markdown(ds: xr.Dataset) -> str:
+    lines = [f"Full solver, paper's scene, {ds.attrs['n_grains']} grains, {ds.sizes['seed']} seeds, "
+             f"{ds.attrs['weights']} weights, s {'stratified' if ds.attrs['stratify'] else 'independent uniform'};"
+             " mean over seeds (± seed SD).",
+             "", "| k | P_f(0) | tail decay | L1 to largest k | L1 seed to seed | ESS per grain | ESS global | s |",
+             "|---|---|---|---|---|---|---|---|"]
+    for i, k in enumerate(ds.k.values):
+        r = ds.isel(k=i)
+        lines.append(f"| {k} | {float(r.P_f0.mean()):.4f} ± {float(r.P_f0_seed_sd):.4f} | "
+                     f"{float(r.tail_decay.mean()):.4f} ± {float(r.tail_decay_seed_sd):.4f} | "
+                     f"{float(r.L1_to_largest_k.mean()):.4f} | {float(r.L1_seed_to_seed):.4f} | "
+                     f"{float(r.ess.mean()):.3f} | {float(r.ess_global.mean()):.3f} | {float(r.seconds.mean()):.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grains", type=int, default=250_000)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--ks", default="4,8,16,32,64,128")
+    ap.add_argument("--weights", default="jackknife", choices=("jackknife", "plain"))
+    ap.add_argument("--stratify", action="store_true", help="stratified s (the default before 2026-12-14)")
+    ap.add_argument("--out", default="data/k_bias.nc")
+    ap.add_argument("--markdown", default=None)
+    ap.add_argument("--quick", action="store_true", help="k = 4, 16 on 3000 grains, 2 seeds")
+    args = ap.parse_args(argv)
+    ks = [4, 16] if args.quick else [int(x) for x in args.ks.split(",")]
+    n = 3000 if args.quick else args.grains
+    t0 = time.perf_counter()
+    ds = run(ks, n, list(range(1, max(args.seeds, 2) + 1)), args.weights, args.stratify,
+             progress=lambda m: print(m, file=sys.stderr, flush=True))
+    ds.attrs["wall_seconds"] = time.perf_counter() - t0
+    ds.attrs["command"] = "python -m studies.k_bias " + " ".join(sys.argv[1:] if argv is None else argv)
+    ds.to_netcdf(args.out)
+    md = markdown(ds)
+    if args.markdown:
+        with open(args.markdown, "w") as fh:
+            fh.write(md)
+    print(md)
+    print(json.dumps({"wall_seconds": ds.attrs["wall_seconds"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
