@@ -116,6 +116,15 @@ def test_full_from_the_msa_solution_meets_the_full_solution(full, msa1):
     assert l1(pf_histogram(other.sample), pf_histogram(full.sample)) < 4 * floor(full)
 
 
+@pytest.mark.parametrize("start", ["uniform", "half-normal"])
+def test_full_start_laws_meet(full, start):
+    """The full solver from the uniform and half-normal start laws reaches the exponential start's
+    fixed point (same seed, so the same fabric) within 4 x the noise floor, as above."""
+    other = solve(Scene(), SolverConfig(method="full", n_grains=N, k=8, start=start), seed=11)
+    assert other.converged
+    assert l1(pf_histogram(other.sample), pf_histogram(full.sample)) < 4 * floor(full)
+
+
 class NoSquareRoot(FullSolver):
     upsilon_power = 1.0
 
