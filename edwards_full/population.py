@@ -182,10 +182,11 @@ class GrainSample:
     def thin(self, m: int, rng: np.random.Generator) -> "GrainSample":
         """At most ``m`` equally weighted candidates per grain, by systematic resampling within each grain.
 
-        Unbiased for every weighted average (each grain still counts once), at the
-        cost of a little resampling noise; the observables of a k = 32 solution need
-        not touch 4 x 32 contacts per grain.  Negative jackknife weights are clipped
-        to 0 for the resampling.
+        Unbiased for every weighted average when the weights are non-negative (each
+        grain still counts once), at the cost of a little resampling noise; the
+        observables of a k = 32 solution need not touch 4 x 32 contacts per grain.
+        Negative jackknife weights (rare: their fraction is in the solver's history
+        as ``negative_weight_fraction``) are clipped to 0, a bias of their size.
         """
         if self.k <= m:
             return self

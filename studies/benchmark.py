@@ -25,16 +25,17 @@ from edwards_full import Scene, SolverConfig, _kernels, solve
 
 
 def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
-    _kernels.ENABLED = kernels and _kernels.AVAILABLE
+    before = _kernels.ENABLED
+    _kernels.ENABLED = kernels and before  # EDWARDS_FULL_NUMBA=0 (or no numba) keeps them off
     try:
         t0 = time.perf_counter()
         sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
         total = time.perf_counter() - t0
     finally:
-        _kernels.ENABLED = _kernels.AVAILABLE
+        _kernels.ENABLED = before
     h = sol.result.history
     bench.histories[(method, kw.get("accelerate", True), kernels)] = h
-    kw = {**kw, "kernels": bool(kernels and _kernels.AVAILABLE)}
+    kw = {**kw, "kernels": bool(kernels and before)}
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
