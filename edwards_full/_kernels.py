@@ -147,18 +147,32 @@ def jackknife_rows(w):  # pragma: no cover - compiled
             w[i, j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
 
 
+if AVAILABLE:
+    _inline = _nb.njit(inline="always", cache=True)
+else:  # pragma: no cover
+    def _inline(f):
+        return f
+
+
+@_inline
+def _block(n, nb, blk):  # pragma: no cover - compiled
+    """Grains [lo, hi) of block ``blk`` of ``nb`` (fixed blocks: thread-count independent sums)."""
+    return (n * blk) // nb, (n * (blk + 1)) // nb
+
+
 @_jit
 def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out):  # pragma: no cover
-    """Pass 2: weighted histogram of every candidate's four contacts on the density grid.
+    """Weighted histogram of every candidate's four contact forces F = t (c + s d) / 2.
 
-    ``hist_out`` (BLOCKS, n_cells) and ``sums_out`` (BLOCKS, 2: sum w, sum w^2) per grain block;
-    the caller sums the blocks.  Bin = min(x / dx, n_x) + row (n_x + 1), as ``ContactBinner.add``.
+    Bin = min(F inv_scale inv_dx, n_x) + rows[i, beta] (n_x + 1), as ``ContactBinner.add`` (pass 2:
+    ``rows`` the density grid's angle rows; the residual's P_f: the grain's parity, so even and odd
+    grains fill separate halves).  ``hist_out`` (BLOCKS, n_cells) and ``sums_out`` (BLOCKS, 2:
+    sum w, sum w^2 over contacts) per grain block; the caller sums the blocks.
     """
     n, k = s.shape
     nb = hist_out.shape[0]
     for blk in prange(nb):
-        lo = (n * blk) // nb
-        hi = (n * (blk + 1)) // nb
+        lo, hi = _block(n, nb, blk)
         for i in range(lo, hi):
             for j in range(k):
                 w = W[i, j]
@@ -180,8 +194,7 @@ def weighted_force_sums(s, t, W, c, d, sum_out):  # pragma: no cover - compiled
     n, k = s.shape
     nb = sum_out.shape[0]
     for blk in prange(nb):
-        lo = (n * blk) // nb
-        hi = (n * (blk + 1)) // nb
+        lo, hi = _block(n, nb, blk)
         for i in range(lo, hi):
             C = c[i, 0] + c[i, 1] + c[i, 2] + c[i, 3]
             D = d[i, 0] + d[i, 1] + d[i, 2] + d[i, 3]
@@ -190,37 +203,12 @@ def weighted_force_sums(s, t, W, c, d, sum_out):  # pragma: no cover - compiled
 
 
 @_jit
-def pf_halves(s, t, W, c, d, inv_bin, n_bins, hist_out):  # pragma: no cover - compiled
-    """Histograms of f = F / <F> (``inv_bin`` = 1 / (<F> bin width)) of even and odd grains.
-
-    ``hist_out`` (BLOCKS, 2, n_bins + 1); the last bin collects f beyond the grid.
-    """
-    n, k = s.shape
-    nb = hist_out.shape[0]
-    for blk in prange(nb):
-        lo = (n * blk) // nb
-        hi = (n * (blk + 1)) // nb
-        for i in range(lo, hi):
-            par = i % 2
-            for j in range(k):
-                w = W[i, j]
-                sj = s[i, j]
-                tj = t[i, j]
-                for b in range(4):
-                    x = (0.5 * tj * (c[i, b] + sj * d[i, b])) * inv_bin
-                    if x > n_bins:
-                        x = n_bins
-                    hist_out[blk, par, int(x)] += w
-
-
-@_jit
 def weighted_moments(W, t, G, out):  # pragma: no cover - compiled
     """Per grain block: sum W t, sum W t^2, sum W t G, sum W (t G)^2 into ``out`` (BLOCKS, 4)."""
     n, k = W.shape
     nb = out.shape[0]
     for blk in prange(nb):
-        lo = (n * blk) // nb
-        hi = (n * (blk + 1)) // nb
+        lo, hi = _block(n, nb, blk)
         for i in range(lo, hi):
             for j in range(k):
                 w = W[i, j]

@@ -95,9 +95,11 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = N
         sums = np.zeros(_kernels.BLOCKS)
         _kernels.weighted_force_sums(s, t, W, st.c, st.d, sums)
         mean = float(sums.sum()) / (4.0 * float(W.sum()))
-        blocks = np.zeros((_kernels.BLOCKS, 2, n_bins + 1))
-        _kernels.pf_halves(s, t, W, st.c, st.d, inv / mean, n_bins, blocks)
-        return _halves_to_laws(blocks.sum(axis=0), edges)
+        parity = np.broadcast_to((np.arange(sample.n) % 2)[:, None], (sample.n, 4))  # even / odd half
+        blocks = np.zeros((_kernels.BLOCKS, 2 * (n_bins + 1)))
+        _kernels.bin_contacts(s, t, W, st.c, st.d, parity, 1.0 / mean, inv, n_bins, blocks,
+                              np.zeros((_kernels.BLOCKS, 2)))
+        return _halves_to_laws(blocks.sum(axis=0).reshape(2, n_bins + 1), edges)
     sumF = 0.0
     for c in range(0, sample.n, chunk):
         sl = slice(c, c + chunk)

@@ -212,6 +212,12 @@ class FullSolver:
 
     mixture_defensive = 0.15  # weight of the heavy-tailed component
 
+    def _mixture_params(self, state: FullState) -> tuple[float, float, float, float]:
+        """(shape, rate) of the fitted Gamma law in u, then of the defensive heavy-tailed one (no tilt)."""
+        a1 = state.u_mean ** 2 / state.u_var
+        kappa = state.density.tail_slope / state.density.scale
+        return a1, a1 / state.u_mean, 2.0, self.config.tail_safety * 0.5 * kappa
+
     def _propose_mixture(self, state: FullState, G: np.ndarray, rng: np.random.Generator,
                          tilt: np.ndarray | None = None):
         """u = t G from a Gamma law fitted to the last iteration's weighted u, mixed with a heavy tail.
@@ -224,10 +230,7 @@ class FullSolver:
         follow each ray's tilt rate (the fitted one about its mean, since the
         fitted moments already carry the average tilt).
         """
-        kappa = state.density.tail_slope / state.density.scale
-        a1 = state.u_mean ** 2 / state.u_var
-        b1 = a1 / state.u_mean
-        a2, b2 = 2.0, self.config.tail_safety * 0.5 * kappa
+        a1, b1, a2, b2 = self._mixture_params(state)
         if tilt is not None and np.any(tilt):
             b1 = np.maximum(b1 + tilt - tilt.mean(), 0.25 * b1)
             b2 = np.maximum(b2 + self.config.tail_safety * tilt, 0.25 * b2)
@@ -405,9 +408,7 @@ class FullSolver:
             return None
         st, dens, k = self.statics, state.density, cfg.k
         strata = k if cfg.stratify else 1  # s = s_lo + ((j mod strata) + r) / strata * width
-        a1 = state.u_mean ** 2 / state.u_var
-        b1 = a1 / state.u_mean
-        a2, b2 = 2.0, cfg.tail_safety * 0.5 * dens.tail_slope / dens.scale
+        a1, b1, a2, b2 = self._mixture_params(state)
         eps = self.mixture_defensive
         consts = (b1, b2, a1, a2, float(np.log1p(-eps)), float(np.log(eps)), float(special.gammaln(a1)),
                   float(special.gammaln(a2)), dens._flat)
@@ -513,14 +514,19 @@ def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
     return float(np.dot(zc, ll - ll.mean()) / np.dot(zc, zc))
 
 
+def _log_pdf_on_grid(old: DensityEstimate, new: DensityEstimate) -> np.ndarray:
+    """log P(F | theta) of ``old`` (inverse force units) at the bin centres of ``new``, shape of its grid."""
+    x_new = new.x_centers * new.scale
+    return np.stack([old.log_pdf(x_new, np.full_like(x_new, th)) for th in new.theta_centers])
+
+
 def _extrapolate_density(old: DensityEstimate, new: DensityEstimate, c: float) -> DensityEstimate:
     """Geometric (log-space) extrapolation log p_new + c (log p_new - log p_old), on the new grid.
 
     Positive by construction; each theta row keeps the new estimate's mass on the grid.
     The tail rate is extrapolated likewise, kept within a factor 2 of the new one.
     """
-    x_new = new.x_centers * new.scale
-    log_old = np.stack([old.log_pdf(x_new, np.full_like(x_new, th)) for th in new.theta_centers])
+    log_old = _log_pdf_on_grid(old, new)
     log_new = new.log_cond - np.log(new.scale)
     log_ext = log_new + c * (log_new - log_old)
     log_ext -= special.logsumexp(log_ext, axis=1, keepdims=True) - special.logsumexp(log_new, axis=1, keepdims=True)
@@ -534,8 +540,7 @@ def _extrapolate_density(old: DensityEstimate, new: DensityEstimate, c: float) -
 
 def _mix(old: DensityEstimate, new: DensityEstimate, alpha: float) -> DensityEstimate:
     """Damped update (1 - alpha) old + alpha new of the conditional density, on the new grid."""
-    x_new = new.x_centers * new.scale
-    p_old = np.exp(np.stack([old.log_pdf(x_new, np.full_like(x_new, th)) for th in new.theta_centers]))
+    p_old = np.exp(_log_pdf_on_grid(old, new))
     p_new = np.exp(new.log_cond) / new.scale
     mixed = (1 - alpha) * p_old + alpha * p_new
     log_cond = np.log(np.maximum(mixed * new.scale, 1e-300))
