@@ -30,6 +30,7 @@ ENABLED = AVAILABLE and os.environ.get("EDWARDS_FULL_NUMBA", "1") != "0"
 
 #: grain blocks of the histogram reductions (fixed: thread-count independent sums)
 BLOCKS = 64
+LOG_HALF = math.log(0.5)
 
 
 def enabled() -> bool:
@@ -37,12 +38,34 @@ def enabled() -> bool:
     return ENABLED
 
 
+def single_thread() -> None:
+    """Run this thread's kernels on one numba thread (numba's setting is thread-local)."""
+    if AVAILABLE:
+        _nb.set_num_threads(1)
+
+
+def concurrent_calls_safe() -> bool:
+    """Whether kernels may run in several Python threads at once (not under numba's workqueue layer)."""
+    if not AVAILABLE:
+        return True
+    try:
+        layer = _nb.threading_layer()
+    except ValueError:  # no parallel kernel has run yet: run one to initialise the layer
+        tmp = np.zeros(2)
+        weighted_force_sums(tmp.reshape(1, 2), tmp.reshape(1, 2), tmp.reshape(1, 2), np.zeros((1, 4)),
+                            np.zeros((1, 4)), np.zeros(1))
+        layer = _nb.threading_layer()
+    return layer != "workqueue"
+
+
 if AVAILABLE:
     _jit = _nb.njit(parallel=True, cache=True, nogil=True)
+    _serial = _nb.njit(cache=True, nogil=True)
     prange = _nb.prange
 else:  # pragma: no cover
     def _jit(f):
         return f
+    _serial = _jit
     prange = range
 
 
@@ -73,7 +96,8 @@ def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, lo
             l1 = log1m_eps + (la1b1 + (a1 - 1.0) * lu - b1 * u - lgam_a1)
             l2 = log_eps + (la2b2 + (a2 - 1.0) * lu - b2 * u - lgam_a2)
             hi = max(l1, l2)
-            logq = hi + math.log1p(math.exp(-abs(l1 - l2))) + math.log(G)
+            lG = math.log(G)
+            logq = hi + math.log1p(math.exp(-abs(l1 - l2))) + lG
             t = u / G
             lp = 0.0
             for b in range(4):
@@ -96,7 +120,7 @@ def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, lo
             s_out[i, j] = s
             t_out[i, j] = t
             G_out[i, j] = G
-            logw_out[i, j] = power * lp + math.log(0.5 * t) - logq
+            logw_out[i, j] = power * lp + (LOG_HALF + lu - lG) - logq  # log(t / 2), t = u / G
 
 
 @_jit
@@ -218,3 +242,181 @@ def weighted_moments(W, t, G, out):  # pragma: no cover - compiled
                 out[blk, 1] += w * tj * tj
                 out[blk, 2] += w * u
                 out[blk, 3] += w * u * u
+
+
+@_jit
+def grain_statics(theta, c_out, d_out, lohi_out):  # pragma: no cover - compiled
+    """:func:`edwards_full.statics.solve_grains` in one pass per grain; returns the singular count.
+
+    Per grain: the hemisphere matrix of Eq. (wmapping), Gaussian elimination with
+    partial pivoting for the loads (1, 0) and (0, 1) (columns a and b), then
+    c = a + b, d = a - b and the closed-form stable interval (as
+    :func:`~edwards_full.statics.stable_interval`).  ``theta, c_out, d_out`` (n, 4),
+    ``lohi_out`` (n, 2).  A singular matrix leaves its row NaN and is counted (the
+    caller falls back to numpy, which raises).
+    """
+    n = theta.shape[0]
+    nb = min(BLOCKS, n)
+    scratch = np.empty((nb, 4, 6))  # one augmented matrix per grain block: no allocation per grain
+    bad = np.zeros(nb, dtype=np.int64)
+    for blk in prange(nb):
+        lo, hi = _block(n, nb, blk)
+        bad[blk] = _statics_rows(theta, lo, hi, scratch[blk], c_out, d_out, lohi_out)
+    return bad.sum()
+
+
+@_inline
+def _statics_rows(theta, lo_row, hi_row, A, c_out, d_out, lohi_out):  # pragma: no cover - compiled
+    singular = 0
+    for i in range(lo_row, hi_row):
+        A[:, :] = 0.0
+        for b in range(4):
+            co = math.cos(theta[i, b])
+            si = math.sin(theta[i, b])
+            if co > 0:
+                A[0, b] = co
+            else:
+                A[1, b] = -co
+            if si > 0:
+                A[2, b] = si
+            else:
+                A[3, b] = -si
+        A[0, 4] = 1.0
+        A[1, 4] = 1.0
+        A[2, 5] = 1.0
+        A[3, 5] = 1.0
+        ok = True
+        for col in range(4):
+            p = col
+            for r in range(col + 1, 4):
+                if abs(A[r, col]) > abs(A[p, col]):
+                    p = r
+            if A[p, col] == 0.0:
+                ok = False
+                break
+            if p != col:
+                for q in range(6):
+                    tmp = A[col, q]
+                    A[col, q] = A[p, q]
+                    A[p, q] = tmp
+            for r in range(col + 1, 4):
+                f = A[r, col] / A[col, col]
+                if f != 0.0:
+                    for q in range(col, 6):
+                        A[r, q] -= f * A[col, q]
+        if not ok:
+            singular += 1
+            for b in range(4):
+                c_out[i, b] = np.nan
+                d_out[i, b] = np.nan
+            lohi_out[i, 0] = np.nan
+            lohi_out[i, 1] = np.nan
+            continue
+        for r in range(3, -1, -1):  # back substitution, both load columns
+            for q in range(4, 6):
+                acc = A[r, q]
+                for m in range(r + 1, 4):
+                    acc -= A[r, m] * A[m, q]
+                A[r, q] = acc / A[r, r]
+        s_lo = -1.0
+        s_hi = 1.0
+        never = False
+        for b in range(4):
+            cb = A[b, 4] + A[b, 5]
+            db = A[b, 4] - A[b, 5]
+            c_out[i, b] = cb
+            d_out[i, b] = db
+            if db > 0:
+                s_lo = max(s_lo, -cb / db)
+            elif db < 0:
+                s_hi = min(s_hi, -cb / db)
+            elif cb <= 0:
+                never = True
+        if never:
+            s_hi = s_lo
+        lohi_out[i, 0] = s_lo
+        lohi_out[i, 1] = s_hi
+    return singular
+
+
+@_jit
+def steric_mask(theta, exclusion, keep_out):  # pragma: no cover - compiled
+    """:func:`edwards_full.fabric.steric_ok` per grain (cyclic gaps of sorted angles >= exclusion)."""
+    n = theta.shape[0]
+    two_pi = 2.0 * math.pi
+    for i in prange(n):
+        ok = True
+        for b in range(4):
+            nxt = theta[i, b + 1] if b < 3 else theta[i, 0] + two_pi
+            if nxt - theta[i, b] < exclusion:
+                ok = False
+        keep_out[i] = ok
+
+
+@_serial
+def quartered_angles(u, exclusion, theta_out):  # pragma: no cover - compiled
+    """Quartered fabric draws: theta_j = (j + u_j) pi/2, kept where every cyclic gap >= exclusion.
+
+    ``u`` (m, 4) uniform draws; accepted rows are written in order to the front of
+    ``theta_out`` (m, 4); returns their number (as ``theta[steric_ok(theta)]``).
+    """
+    m = u.shape[0]
+    q = 0.5 * math.pi
+    two_pi = 2.0 * math.pi
+    kept = 0
+    for i in range(m):  # serial: the output order is the input order
+        t0 = u[i, 0] * q
+        t1 = q + u[i, 1] * q
+        t2 = 2.0 * q + u[i, 2] * q
+        t3 = 3.0 * q + u[i, 3] * q
+        if (t1 - t0 >= exclusion and t2 - t1 >= exclusion and t3 - t2 >= exclusion
+                and (t0 + two_pi) - t3 >= exclusion):
+            theta_out[kept, 0] = t0
+            theta_out[kept, 1] = t1
+            theta_out[kept, 2] = t2
+            theta_out[kept, 3] = t3
+            kept += 1
+    return kept
+
+
+@_jit
+def reduce_angles(theta, level, out):  # pragma: no cover - compiled
+    """:meth:`edwards_full.scene.Symmetry.reduce` for level 1 (reflect) or 2 (quarter-mirror), any shape."""
+    a = theta.ravel()
+    o = out.ravel()
+    q = 0.5 * math.pi
+    for i in prange(a.size):
+        x = a[i] % q  # Python's float modulo, as numpy.mod (fmod, exact): [0, pi/2)
+        if level == 2:
+            o[i] = min(x, q - x)
+        else:
+            odd = (math.floor(a[i] / q) % 2.0) == 1.0
+            o[i] = q - x if odd else x
+
+
+@_jit
+def hist2d(x, y, w, y_div, x_lo, x_hi, x_scale, nx, y_lo, y_hi, y_scale, ny, hist_out,
+           outside_out):  # pragma: no cover - compiled
+    """Weighted 2-D histogram on uniform bins, as ``sampling._bin_index`` + ``_hist``.
+
+    ``x, y, w`` (n, k); y is divided by ``y_div`` first; a bin index is
+    ``floor((v - lo) * scale)`` clipped to the grid, values outside [lo, hi] go to
+    ``outside_out``.  ``hist_out`` (nb, nx * ny), ``outside_out`` (nb,): one row per grain block
+    (any fixed nb: the sums do not depend on the thread count).
+    """
+    n, k = x.shape
+    nb = hist_out.shape[0]
+    for blk in prange(nb):
+        lo, hi = _block(n, nb, blk)
+        for i in range(lo, hi):
+            for j in range(k):
+                xv = x[i, j]
+                yv = y[i, j] / y_div
+                if xv >= x_lo and xv <= x_hi and yv >= y_lo and yv <= y_hi:
+                    a = int(math.floor((xv - x_lo) * x_scale))
+                    b = int(math.floor((yv - y_lo) * y_scale))
+                    a = min(max(a, 0), nx - 1)
+                    b = min(max(b, 0), ny - 1)
+                    hist_out[blk, a * ny + b] += w[i, j]
+                else:
+                    outside_out[blk] += w[i, j]

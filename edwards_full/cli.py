@@ -220,6 +220,10 @@ def build_parser() -> argparse.ArgumentParser:
     sa.add_argument("--stat", action="append", required=True)
     sa.add_argument("--out", required=True)
     sa.add_argument("--chunk", type=int, default=100_000)
+    sa.add_argument("--candidates", type=int, default=None,
+                    help="candidate loads per grain, full solutions (default 8; jackknifed weights)")
+    sa.add_argument("--threads", type=int, default=None,
+                    help="in process: chunks at once (default: the usable cores; the result does not change)")
     sa.add_argument("--workers", type=int, default=None)
     sa.add_argument("--scheduler", default=None)
     sa.add_argument("--quiet", action="store_true")

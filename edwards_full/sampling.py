@@ -49,6 +49,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import threading
 import time
 import uuid
 import warnings
@@ -71,8 +72,13 @@ __all__ = ["sample", "sample_command", "STATS", "register", "Stat", "Block", "La
            "law_from_dataset", "chunk_plan", "chunk_seed", "compute_chunk", "add_partials", "Partial",
            "DaskUnavailableError", "crossover_angle"]
 
+#: candidate loads per grain when sampling a full solution (see ``candidates`` of :func:`sample`)
+SAMPLE_CANDIDATES = 8
+
 #: grains per statistics block inside a chunk (keeps the (grains, k, 6) temporaries small)
 BLOCK = 8192
+#: grain blocks of a compiled histogram of one block (few: each has its own copy of the bins)
+HIST_BLOCKS = 4
 
 
 class SamplingError(ValueError):
@@ -226,6 +232,9 @@ def chunk_seed(seed: int, i: int) -> np.random.SeedSequence:
     return np.random.SeedSequence(int(seed), spawn_key=(int(i),))
 
 
+#: per-thread warning sink of the threaded in-process driver (see :func:`_run_threads`)
+_THREAD = threading.local()
+
 #: solver warnings about the re-estimated density of the step, which sampling discards
 _IRRELEVANT_WARNINGS = frozenset({"OversmoothingWarning"})
 
@@ -282,9 +291,15 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSamp
 def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[str]) -> Partial:
     """Draw chunk ``index`` (``size`` grains, generator :func:`chunk_seed`) and sum its statistics."""
     rng = np.random.default_rng(chunk_seed(seed, index))
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    sink = getattr(_THREAD, "sink", None)
+    if sink is None:  # on its own: capture with the warnings module (process-global state)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            grains, diag = draw_chunk(law, size, rng)
+    else:  # a thread of _run_threads: its router files this thread's warnings here
+        sink.clear()
         grains, diag = draw_chunk(law, size, rng)
+        caught = list(sink)
     accs: dict[str, dict[str, np.ndarray]] = {}
     for lo in range(0, grains.n, BLOCK):
         block = Block(law, grains, slice(lo, min(lo + BLOCK, grains.n)))  # shared: forces computed once
@@ -423,6 +438,14 @@ def _pst_dataset(sums, n, law):
 
 @register("pst", "P_st(s, t/<t>) on a 200 x 200 grid over s in [-1, 1], t/<t> in [0, 6]", _pst_dataset)
 def _pst(b: Block) -> dict[str, np.ndarray]:
+    from . import _kernels
+
+    ns, nt = PST_S.size - 1, PST_T.size - 1
+    if _kernels.enabled():  # one compiled pass, the same bins
+        hist, out = np.zeros((HIST_BLOCKS, ns * nt)), np.zeros(HIST_BLOCKS)
+        _kernels.hist2d(np.ascontiguousarray(b.s), np.ascontiguousarray(b.t), np.ascontiguousarray(b.W),
+                        float(b.law.t_norm), -1.0, 1.0, ns / 2.0, ns, 0.0, 6.0, nt / 6.0, nt, hist, out)
+        return {"weight": hist.sum(axis=0), "outside": np.array([out.sum()])}
     i, ok_s = _bin_index(b.s, -1.0, 1.0, PST_S.size - 1)
     j, ok_t = _bin_index(b.tn, 0.0, 6.0, PST_T.size - 1)
     h, out = _hist(i * (PST_T.size - 1) + j, ok_s & ok_t, b.W, (PST_S.size - 1) * (PST_T.size - 1))
@@ -620,7 +643,8 @@ def _need_dask():
 def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int = 0,
            stats: Sequence[str] = ("pst",), chunk: int = 100_000, workers: int | None = None,
            scheduler: str | None = None, progress: Callable[[int, int, float], None] | None = None,
-           *, client: Any = None, max_in_flight: int | None = None) -> xr.Dataset:
+           *, candidates: int | None = None, threads: int | None = None, client: Any = None,
+           max_in_flight: int | None = None) -> xr.Dataset:
     """Stream ``n_grains`` grains of a converged solution's ensemble into fixed-bin statistics.
 
     Parameters
@@ -633,6 +657,15 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         Root seed (>= 0); chunk i uses ``SeedSequence(seed).spawn(n_chunks)[i]``.
     stats : sequence of str
         Names in :data:`STATS` (``pst``, ``pair``, ``upsilon``, ...).
+    candidates : int, optional
+        Full solutions: candidate loads per grain of the one application of the map
+        (>= 2; default :data:`SAMPLE_CANDIDATES`).  The self-normalised, jackknifed
+        weights carry a ratio bias of order 1/k^2 in any statistic; the solve's own k
+        is in ``source_config``.  Ignored for MSTE solutions.
+    threads : int, optional
+        In process: chunks computed at once on this many threads (default: the usable
+        cores; 1 under numba's ``workqueue`` threading layer, which allows no concurrent
+        calls).  The result does not depend on it.
     chunk : int
         Grains per chunk (>= 1); memory is bounded by it.  The result depends on it
         (it decides the draws), not on where the chunks run.
@@ -661,6 +694,8 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
     """
     n_grains = _check_int("number of grains", n_grains, 1)
     chunk = _check_int("chunk", chunk, 1)
+    candidates = _check_int("candidates", SAMPLE_CANDIDATES if candidates is None else candidates, 2)
+    threads = default_threads() if threads is None else _check_int("threads", threads, 1)
     seed = _check_int("seed", seed, 0)
     names = _check_stats(stats)
     if sum(x is not None for x in (workers, scheduler, client)) > 1:
@@ -681,6 +716,10 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         except NotASolutionError as err:
             raise SamplingError(str(err)) from None
     law = law_from_dataset(solution_ds)
+    if law.method == "full":
+        from dataclasses import replace
+
+        law = replace(law, config=law.config.replace(k=candidates))
     if not int(law.source.get("converged", 1)):
         warnings.warn("the solution is marked converged = 0: its law is not a fixed point; the statistics "
                       "describe one application of the map to it", RuntimeWarning, stacklevel=2)
@@ -692,9 +731,22 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         acc, interrupted, where = _run_dask(law, names, n_grains, chunk, seed, n_chunks, workers, scheduler,
                                             client, progress, t0, max_in_flight)
     else:
-        acc, interrupted = _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0)
+        acc, interrupted = _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0, threads)
+        if threads > 1 and n_chunks > 1:
+            where = f"in-process, {threads} threads"
     wall = time.perf_counter() - t0
     return _to_dataset(acc, law, names, n_grains, chunk, seed, interrupted, wall, where, source_path)
+
+
+def default_threads() -> int:
+    """Usable cores (1 where the compiled kernels may not run concurrently)."""
+    from . import _kernels
+
+    try:
+        n = len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not on Linux
+        n = os.cpu_count() or 1
+    return n if (n > 1 and _kernels.concurrent_calls_safe()) else 1
 
 
 def _empty_partial(law: Law, names) -> Partial:
@@ -703,7 +755,9 @@ def _empty_partial(law: Law, names) -> Partial:
     return Partial({k: np.zeros_like(v) for k, v in p.arrays.items()}, 0, 0)
 
 
-def _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0):
+def _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0, threads=1):
+    if threads > 1 and n_chunks > 1:
+        return _run_threads(law, names, n_grains, chunk, seed, n_chunks, progress, t0, threads)
     acc: Partial | None = None
     try:
         for i in range(n_chunks):
@@ -712,6 +766,71 @@ def _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0):
             if progress is not None:
                 progress(acc.n_grains, n_grains, time.perf_counter() - t0)
     except KeyboardInterrupt:
+        return (acc if acc is not None else _empty_partial(law, names)), True
+    return acc, False
+
+
+class _Message:
+    """What the router keeps of a warning (the ``message`` attribute, as ``catch_warnings`` records)."""
+
+    def __init__(self, message) -> None:
+        self.message = message
+
+
+def _run_threads(law, names, n_grains, chunk, seed, n_chunks, progress, t0, threads):
+    """Chunks on ``threads`` threads, summed in chunk order (the same bits as one thread).
+
+    The heavy parts (numpy's bulk random draws, the compiled kernels) release the GIL.
+    Each thread runs the kernels on one numba thread (a thread-local setting), so the
+    threads share the cores instead of nesting parallel regions.  The warnings module's
+    state is process-global: one router, installed here, files each warning in the
+    sink of the thread that raised it.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    from . import _kernels
+
+    def work(i: int) -> Partial:
+        _THREAD.sink = []
+        if _kernels.AVAILABLE:
+            _kernels.single_thread()
+        try:
+            return compute_chunk(law, i, _chunk_size(i, n_grains, chunk), seed, names)
+        finally:
+            _THREAD.sink = None
+
+    def route(message, category, filename, lineno, file=None, line=None):
+        sink = getattr(_THREAD, "sink", None)
+        if sink is not None:
+            sink.append(_Message(message))
+        else:
+            shown(message, category, filename, lineno, file, line)
+
+    acc: Partial | None = None
+    pool = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="edwards-sample")
+    pending: deque = deque()
+    interrupted = False
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        shown = warnings.showwarning
+        warnings.showwarning = route
+        try:
+            nxt = 0
+            while nxt < n_chunks or pending:
+                while nxt < n_chunks and len(pending) < 2 * threads:  # a window: memory stays bounded
+                    pending.append(pool.submit(work, nxt))
+                    nxt += 1
+                part = pending.popleft().result()
+                acc = part if acc is None else add_partials(acc, part)
+                if progress is not None:
+                    progress(acc.n_grains, n_grains, time.perf_counter() - t0)
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            for fut in pending:
+                fut.cancel()
+            pool.shutdown(wait=True)  # at most one chunk per thread still finishing
+    if interrupted:
         return (acc if acc is not None else _empty_partial(law, names)), True
     return acc, False
 
@@ -803,6 +922,7 @@ def _to_dataset(acc: Partial, law: Law, names, n_grains, chunk, seed, interrupte
                     "SeedSequence(seed).spawn(n_chunks)[i]; sums added in chunk order",
         "mean_ess": float(acc.ess_sum / acc.n_grains) if acc.n_grains else float("nan"),
         "proposal": str(law.config.proposal) if law.method == "full" else "",
+        "candidates": int(law.config.k) if law.method == "full" else 0,
         "proposal_u_mean": float(law.u_mean), "proposal_u_var": float(law.u_var),
         "wall_time": float(wall), "executed_on": where,
         "solver_warnings": " | ".join(f"{cls} in {n} of {acc.n_chunks} chunks, first: {msg}"
@@ -851,6 +971,12 @@ def sample_command(args, usage_error) -> int:
     try:
         n = _check_int("--grains", args.grains, 1)
         chunk = _check_int("--chunk", args.chunk, 1)
+        cand = getattr(args, "candidates", None)
+        if cand is not None:
+            _check_int("--candidates", cand, 2)
+        threads = getattr(args, "threads", None)
+        if threads is not None:
+            _check_int("--threads", threads, 1)
         seed = _check_int("--seed", args.seed, 0)
         names = _check_stats(args.stat)
         if args.workers is not None and args.scheduler is not None:
@@ -881,7 +1007,8 @@ def sample_command(args, usage_error) -> int:
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
             res = sample(ds, n, seed, stats=names, chunk=chunk, workers=args.workers, scheduler=args.scheduler,
-                         progress=None if quiet else _progress_printer())
+                         progress=None if quiet else _progress_printer(), candidates=cand,
+                         threads=threads)
         except SamplingError as err:  # e.g. no scheduler at --scheduler ADDRESS
             raise usage_error(str(err)) from None
     res.attrs["source_solution"] = str(args.solution)

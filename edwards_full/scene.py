@@ -83,10 +83,20 @@ class Symmetry:
             return np.zeros_like(theta)
         if self.level == "full":
             return np.mod(theta, 2 * np.pi)
-        folded = np.arctan2(np.abs(np.sin(theta)), np.abs(np.cos(theta)))  # [0, pi/2]
-        if self.level == "reflect":
-            return folded
-        return np.minimum(folded, np.pi / 2 - folded)
+        # the angle to the x axis, arctan2(|sin|, |cos|) in [0, pi/2], without the trigonometry:
+        # x = theta mod pi/2 in even quadrants, pi/2 - x in odd ones
+        from . import _kernels
+
+        if _kernels.enabled() and theta.size > 4096:
+            out = np.empty_like(theta)
+            _kernels.reduce_angles(np.ascontiguousarray(theta), 2 if self.level == "quarter-mirror" else 1, out)
+            return out
+        half_pi = np.pi / 2
+        x = np.mod(theta, half_pi)
+        if self.level == "quarter-mirror":  # also folded about pi/4: the same in every quadrant
+            return np.minimum(x, half_pi - x)
+        odd = np.mod(np.floor(theta / half_pi), 2.0) == 1.0
+        return np.where(odd, half_pi - x, x)
 
     def at_least(self, other: str) -> bool:
         """True if this level models at least as much as ``other``."""

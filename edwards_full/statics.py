@@ -132,6 +132,14 @@ def solve_grains(theta: np.ndarray) -> GrainStatics:
     theta = np.asarray(theta, dtype=float)
     if theta.ndim != 2 or theta.shape[1] != 4:
         raise ValueError(f"theta must have shape (n, 4), got {theta.shape}")
+    from . import _kernels
+
+    if _kernels.enabled() and theta.shape[0] > 0:  # one compiled pass per grain (same formulas)
+        theta = np.ascontiguousarray(theta)
+        c, d, lohi = np.empty_like(theta), np.empty_like(theta), np.empty((theta.shape[0], 2))
+        if _kernels.grain_statics(theta, c, d, lohi) == 0:
+            return GrainStatics(theta, c, d, lohi[:, 0].copy(), lohi[:, 1].copy())
+        # a singular grain: the numpy path below raises numpy's LinAlgError for it
     A = hemisphere_matrix(theta)
     rhs = np.broadcast_to(np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]), (theta.shape[0], 4, 2))
     ab = np.linalg.solve(A, rhs)  # (n, 4, 2): columns a, b

@@ -28,9 +28,12 @@ SCENES = {
 
 
 def _one_step(scene, enabled, monkeypatch, n=6000, k=16, stratify=False):
-    monkeypatch.setattr(_kernels, "ENABLED", enabled)
+    # the same statics for both paths (the compiled statics agree only to cond(A) x rounding,
+    # tested on their own below); the solver's kernels are what is compared here
+    monkeypatch.setattr(_kernels, "ENABLED", False)
     rng = np.random.default_rng(3)
     st = solve_grains(sample_fabric(scene.fabric, n, rng))
+    monkeypatch.setattr(_kernels, "ENABLED", enabled)
     solver = FullSolver(scene, SolverConfig(method="full", n_grains=n, k=k, stratify=stratify), st)
     state = solver.initial_state("exponential", rng)
     state, _, _ = solver.step(state, rng)  # the second step uses the fitted mixture (the fused pass 1)
@@ -67,3 +70,59 @@ def test_kernels_do_not_depend_on_the_thread_count(monkeypatch):
     assert np.array_equal(a[0].density.log_cond, b[0].density.log_cond)
     assert all(np.array_equal(x, y) for x, y in zip(a[3], b[3]))
 
+
+
+FABRICS = {"quartered": Fabric(), "isotropic": Fabric(kind="isotropic"),
+           "anisotropic": Fabric(kind="anisotropic", epsilon=0.3)}
+
+
+@pytest.mark.parametrize("name", sorted(FABRICS))
+def test_compiled_statics_match_numpy(name, monkeypatch):
+    """Pivoted elimination per grain against numpy's LAPACK solve: forces agree to cond(A) x eps
+    (relative to the grain's largest coefficient), the stable interval to rounding, stability exactly.
+    A kernel with a wrong hemisphere, sign or load column is off by O(1)."""
+    from edwards_full.statics import hemisphere_matrix
+
+    fabric = FABRICS[name]
+    theta = sample_fabric(fabric, 20_000, np.random.default_rng(11))
+    monkeypatch.setattr(_kernels, "ENABLED", True)
+    a = solve_grains(theta)
+    monkeypatch.setattr(_kernels, "ENABLED", False)
+    b = solve_grains(theta)
+    cond = np.linalg.cond(hemisphere_matrix(theta))
+    for x, y in ((a.c, b.c), (a.d, b.d)):
+        rel = np.max(np.abs(x - y), axis=1) / np.max(np.abs(y), axis=1)
+        assert np.all(rel <= 50 * cond * np.finfo(float).eps)
+    np.testing.assert_allclose(a.s_lo, b.s_lo, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.s_hi, b.s_hi, rtol=0, atol=1e-9)
+    assert np.array_equal(a.stable, b.stable)
+
+
+def test_compiled_statics_singular_grain_raises_like_numpy(monkeypatch):
+    """A grain whose four contacts all lie in the right half has no left-hemisphere row: singular.
+    The kernel counts it and the numpy path raises numpy's error (no silent NaN forces)."""
+    theta = np.array([[0.1, 0.5, 5.9, 6.0], [0.3, 1.9, 3.5, 5.0]])
+    monkeypatch.setattr(_kernels, "ENABLED", True)
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_grains(theta)
+
+
+@pytest.mark.parametrize("level", ["reflect", "quarter-mirror"])
+def test_compiled_angle_reduction_is_bitwise_numpy(level, monkeypatch):
+    from edwards_full.scene import Symmetry
+
+    theta = np.random.default_rng(2).uniform(-10, 10, (5000, 4))
+    theta[:8] = np.arange(8)[:, None] * (np.pi / 4)  # quadrant boundaries
+    monkeypatch.setattr(_kernels, "ENABLED", True)
+    a = Symmetry(level).reduce(theta)
+    monkeypatch.setattr(_kernels, "ENABLED", False)
+    assert np.array_equal(a, Symmetry(level).reduce(theta))
+
+
+def test_compiled_quartered_fabric_is_bitwise_numpy(monkeypatch):
+    """Same draws, same accepted grains in the same order."""
+    draws = {}
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        draws[enabled] = sample_fabric(Fabric(), 20_000, np.random.default_rng(4))
+    assert np.array_equal(draws[True], draws[False])

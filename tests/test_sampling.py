@@ -140,6 +140,35 @@ def test_result_does_not_depend_on_the_number_of_workers(solution, reference):
     assert_identical(reference, one)  # == workers=2 by the test above
 
 
+def test_threads_do_not_change_the_result(solution, reference):
+    """Chunks on 1, 2 or 3 threads, folded in chunk order: the same bits (the reference runs on the
+    default, the usable cores)."""
+    for threads in (1, 2, 3):
+        got = sample(solution, N, SEED, stats=ALL, chunk=CHUNK, threads=threads)
+        assert_identical(reference, got)
+    assert "threads" in sample(solution, N, SEED, stats=["pst"], chunk=CHUNK, threads=2).attrs["executed_on"]
+
+
+def test_threaded_warnings_are_counted_per_chunk(solution):
+    """The warnings module is process-global; the threaded driver must still file every chunk's
+    solver warnings with that chunk (k = 4 raises KBiasWarning in each of the 4 chunks)."""
+    kw = dict(stats=["pst"], chunk=CHUNK, candidates=4)
+    one = sample(solution, N, SEED, threads=1, **kw)
+    two = sample(solution, N, SEED, threads=2, **kw)
+    assert f"KBiasWarning in {N // CHUNK} of {N // CHUNK} chunks" in one.attrs["solver_warnings"]
+    assert one.attrs["solver_warnings"] == two.attrs["solver_warnings"]
+    assert np.array_equal(one.pst_weight.values, two.pst_weight.values)
+
+
+def test_candidates_set_the_draw_and_are_recorded(solution, reference):
+    assert reference.attrs["candidates"] == sampling.SAMPLE_CANDIDATES
+    more = sample(solution, N, SEED, stats=["pst"], chunk=CHUNK, candidates=16)
+    assert more.attrs["candidates"] == 16
+    assert not np.array_equal(more.pst_weight.values, reference.pst_weight.values)
+    # the same grains (the fabric is drawn first), other candidates: the totals agree
+    assert float(more.pst_weight.sum() + more.pst_outside) == pytest.approx(N, rel=1e-12)
+
+
 def test_msa_solution_samples(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -197,6 +226,8 @@ def test_a_registered_statistic_is_sampled(solution):
     (dict(stats=[]), "no statistic requested"),
     (dict(workers=2, scheduler="tcp://127.0.0.1:1"), "at most one of"),
     (dict(workers=0), "workers must be >= 1"),
+    (dict(candidates=1), "candidates must be >= 2"),
+    (dict(threads=0), "threads must be >= 1"),
 ])
 def test_bad_arguments_are_refused(solution, kw, match, monkeypatch):
     monkeypatch.setattr(sampling, "compute_chunk", lambda *a, **k: pytest.fail("computed before validating"))
@@ -271,6 +302,7 @@ def test_cli_interrupt_writes_partial(solution_path, tmp_path, capsys, monkeypat
     (["--grains", "10", "--chunk", "0"], "--chunk must be >= 1"),
     (["--grains", "10", "--stat", "foo", "--stat", "bar"], "unknown statistic(s) 'foo', 'bar'"),
     (["--grains", "10", "--workers", "2", "--scheduler", "tcp://x:1"], "not both"),
+    (["--grains", "10", "--candidates", "1"], "--candidates must be >= 2"),
 ])
 def test_cli_bad_arguments_exit_2_with_one_line(solution_path, tmp_path, capsys, extra, match):
     out = tmp_path / "x.nc"
