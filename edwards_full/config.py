@@ -75,6 +75,12 @@ class SolverConfig:
         Aitken extrapolation during burn-in (solvers that support it: ``full``): when the
         residual contracts at a steady rate mu well above the noise floor, jump along the
         last step by mu / (1 - mu) (see :class:`edwards_full.fixedpoint.FixedPointDriver`).
+    burn_in_k : int
+        Full solver: candidates per grain during the burn-in, while the residual is far
+        above the noise floor (0 or >= k: always ``k``).  Only iterations at ``k`` count
+        towards convergence and pooling (see :class:`edwards_full.fixedpoint.FixedPointDriver`),
+        so the fixed point is that of ``k``; the burn-in iterations cost about k / burn_in_k
+        times less.
     start : {"exponential", "uniform", "half-normal"}
         Start law of the forces (a previous solution may be passed instead).
     max_iter, min_iter : int
@@ -104,6 +110,7 @@ class SolverConfig:
     damping: float = 1.0
     accelerate: bool = True
     stratify: bool = False
+    burn_in_k: int = 8
     start: str = "exponential"
     max_iter: int = 80
     min_iter: int = 6
@@ -119,7 +126,7 @@ class SolverConfig:
 
         need(self.method in METHODS, f"unknown method {self.method!r}; choose one of {', '.join(METHODS)}")
         for name in ("n_grains", "k", "pool_factor", "bank_factor", "max_iter", "min_iter", "lag",
-                     "n_stable", "n_avg"):
+                     "n_stable", "n_avg", "burn_in_k"):
             v = getattr(self, name)
             need(isinstance(v, int) and not isinstance(v, bool), f"{name} must be an integer, got {v!r}")
         need(self.n_grains >= 1, f"number of grains must be >= 1, got {self.n_grains}")
@@ -135,6 +142,8 @@ class SolverConfig:
         need(self.bandwidth_factor > 0, f"bandwidth factor must be positive, got {self.bandwidth_factor}")
         need(self.density_path in ("binned", "exact"), f"unknown density path {self.density_path!r}")
         need(0 < self.damping <= 1, f"damping must lie in (0, 1], got {self.damping}")
+        need(self.burn_in_k == 0 or self.burn_in_k >= 2,
+             f"burn_in_k must be 0 (off) or >= 2 candidates, got {self.burn_in_k}")
         need(isinstance(self.stratify, bool), f"stratify must be True or False, got {self.stratify!r}")
         need(isinstance(self.accelerate, bool), f"accelerate must be True or False, got {self.accelerate!r}")
         need(self.start in START_LAWS, f"unknown start law {self.start!r}; choose one of {', '.join(START_LAWS)}")

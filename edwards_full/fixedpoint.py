@@ -195,6 +195,12 @@ class FixedPointDriver:
         for k in keys:
             hist.setdefault(k, [])
         hist.setdefault("extrapolation", [0.0] * len(hist["residual"]))  # histories from before it existed
+        hist.setdefault("candidates", [float(cfg.k)] * len(hist["residual"]))
+        # coarse burn-in (full solver): fewer candidates until the residual nears the noise floor,
+        # then config.k for good; only iterations at config.k count towards convergence and pooling
+        coarse_k = int(getattr(self.solver, "burn_in_k", cfg.k))
+        coarse = coarse_k < cfg.k and not any(c == cfg.k for c in hist["candidates"])
+        n_fine = sum(1 for c in hist["candidates"] if c == cfg.k)
         t0 = time.perf_counter() - (hist["wall_time"][-1] if hist["wall_time"] else 0.0)
         if state is None:
             state = self.solver.initial_state(start, rng)
@@ -206,7 +212,11 @@ class FixedPointDriver:
         try:
             for it in range(it0, it0 + cfg.max_iter + cfg.n_avg):
                 previous = state
+                k_now = coarse_k if coarse else cfg.k
+                if hasattr(self.solver, "k_active"):
+                    self.solver.k_active = k_now
                 state, sample, diag = self.solver.step(state, rng)
+                n_fine += k_now == cfg.k
                 pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
                 floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
                 r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
@@ -214,13 +224,16 @@ class FixedPointDriver:
                 laws.append(pf)
                 jump = 0.0
                 if converged_at is None and cfg.accelerate and hasattr(self.solver, "extrapolate"):
-                    jump = aitken_factor(hist["residual"] + [r1], hist["noise_floor"] + [floor],
-                                         hist["extrapolation"])
+                    # a residual across the end of the coarse burn-in holds the change of k: not clean
+                    cands = hist["candidates"] + [float(k_now)]  # iterations 0 ... it
+                    marks = [e if cands[i] == cands[i + 1] else 1.0 for i, e in enumerate(hist["extrapolation"])]
+                    jump = aitken_factor(hist["residual"] + [r1], hist["noise_floor"] + [floor], marks)
                 w = sample.weight
                 row = dict(residual=r1, residual_lag=rlag, noise_floor=floor,
                            mean_w_x=float(np.sum(w * sample.w_x) / sample.n),
                            mean_w_y=float(np.sum(w * sample.w_y) / sample.n),
-                           wall_time=time.perf_counter() - t0, extrapolation=jump, **diag)
+                           wall_time=time.perf_counter() - t0, extrapolation=jump, candidates=float(k_now),
+                           **diag)
                 n_before = len(hist["residual"])
                 for k, v in row.items():
                     hist.setdefault(k, [np.nan] * n_before).append(v)
@@ -234,8 +247,12 @@ class FixedPointDriver:
                     self.progress(it, hist)
                 if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0:
                     self.checkpoint(it, state, hist)
+                if coarse and ((np.isfinite(rlag) and r1 <= COARSE_SWITCH[0] * floor
+                                and rlag <= COARSE_SWITCH[1] * floor) or it - it0 + 1 >= cfg.max_iter // 2):
+                    coarse = False  # from the next iteration on: config.k
                 if converged_at is None:
                     ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
+                          and n_fine > cfg.lag  # r1 and rlag compare iterations at config.k only
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
                     if streak >= cfg.n_stable:
@@ -266,6 +283,10 @@ class FixedPointDriver:
         return DriverResult(state, pooled, hist, converged_at is not None and status == "converged",
                             converged_at, status, message, _contraction(hist), samples)
 
+
+#: the coarse burn-in ends once the residual and the lag residual are at most these many noise floors
+#: (the lag residual sees the slow mode, which a one-step residual near the floor does not)
+COARSE_SWITCH = (2.0, 3.0)
 
 #: Aitken extrapolation: contraction rates accepted, their agreement, distance above the floor, largest jump
 AITKEN_RATE = (0.5, 0.95)

@@ -122,6 +122,8 @@ class FullSolver:
             raise SceneError("the full solver keeps every grain's angles from the scene's fabric: "
                              "use the exact protocol (the paper protocol applies to the MSTE)")
         self.scene, self.config, self.statics = scene, config, statics
+        #: candidates per grain of the next step: ``config.k``, or fewer during a coarse burn-in (the driver)
+        self.k_active = config.k
         sym = scene.symmetry()
         if config.model != "auto":
             if not Symmetry(config.model).at_least(sym.level):
@@ -254,7 +256,13 @@ class FullSolver:
     @property
     def chunk(self) -> int:
         """Grains per chunk."""
-        return max(1024, self.chunk_contacts // (4 * self.config.k))
+        return max(1024, self.chunk_contacts // (4 * self.k_active))
+
+    @property
+    def burn_in_k(self) -> int:
+        """Candidates per grain of the coarse burn-in (``config.k`` where there is none)."""
+        kb = self.config.burn_in_k
+        return kb if 2 <= kb < self.config.k else self.config.k
 
     def extrapolate(self, old: FullState, new: FullState, c: float) -> FullState:
         """Jump towards the fixed point along the last step: P* ~ P_new + c (P_new - P_old).
@@ -282,7 +290,7 @@ class FullSolver:
         """
         cfg, st = self.config, self.statics
         n = st.n
-        k = cfg.k
+        k = self.k_active
         dens = state.density
         if self._rows is None:  # the grid is fixed by config and symmetry; angles never change
             self._rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
@@ -406,7 +414,7 @@ class FullSolver:
         if not (_kernels.enabled() and cfg.proposal == "mixture" and np.isfinite(state.u_mean)
                 and state.u_var > 0 and not np.any(state.lam)):
             return None
-        st, dens, k = self.statics, state.density, cfg.k
+        st, dens, k = self.statics, state.density, self.k_active
         strata = k if cfg.stratify else 1  # s = s_lo + ((j mod strata) + r) / strata * width
         a1, b1, a2, b2 = self._mixture_params(state)
         eps = self.mixture_defensive

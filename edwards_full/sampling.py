@@ -288,8 +288,17 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSamp
     return grains, diag
 
 
-def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[str]) -> Partial:
-    """Draw chunk ``index`` (``size`` grains, generator :func:`chunk_seed`) and sum its statistics."""
+def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[str],
+                  one_core: bool = False) -> Partial:
+    """Draw chunk ``index`` (``size`` grains, generator :func:`chunk_seed`) and sum its statistics.
+
+    ``one_core``: run the compiled kernels on one thread (a Dask task: the cluster's
+    workers share the cores).  The sums do not depend on it.
+    """
+    if one_core:
+        from . import _kernels
+
+        _kernels.single_thread()
     rng = np.random.default_rng(chunk_seed(seed, index))
     sink = getattr(_THREAD, "sink", None)
     if sink is None:  # on its own: capture with the warnings module (process-global state)
@@ -865,7 +874,7 @@ def _run_dask(law, names, n_grains, chunk, seed, n_chunks, workers, scheduler, c
         done: tuple[int, Any] | None = None   # the newest accumulator known to be finished
         try:
             for i in range(n_chunks):
-                part = client.submit(compute_chunk, law_f, i, _chunk_size(i, n_grains, chunk), seed, names,
+                part = client.submit(compute_chunk, law_f, i, _chunk_size(i, n_grains, chunk), seed, names, True,
                                      key=f"edwards-chunk-{token}-{i}", pure=False)
                 acc_f = part if acc_f is None else client.submit(add_partials, acc_f, part,
                                                                  key=f"edwards-sum-{token}-{i}", pure=False)

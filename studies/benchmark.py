@@ -4,7 +4,8 @@
 
 With ``--plain`` the full solve is repeated without the Aitken acceleration
 of the burn-in (``SolverConfig(accelerate=False)``), with ``--numpy`` on the
-numpy path (no numba kernels; without numba installed every run is).  The
+numpy path (no numba kernels; without numba installed every run is), with
+``--no-burn-in`` with every iteration at k candidates (``burn_in_k = 0``).  The
 kernels are compiled by a tiny warm-up solve first, so compilation is not
 timed.  Reports, for each method: seconds from the call of ``solve`` to the iteration
 where convergence was declared, seconds per iteration, and the final
@@ -34,7 +35,7 @@ def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     finally:
         _kernels.ENABLED = before
     h = sol.result.history
-    bench.histories[(method, kw.get("accelerate", True), kernels)] = h
+    bench.histories[(method, kw.get("accelerate", True), kernels, kw.get("burn_in_k", 8))] = h
     kw = {**kw, "kernels": bool(kernels and before)}
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
@@ -52,6 +53,8 @@ def main(argv=None) -> int:
     ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--plain", action="store_true", help="also time the full solver without acceleration")
     ap.add_argument("--numpy", action="store_true", help="also time the full solver without the numba kernels")
+    ap.add_argument("--no-burn-in", action="store_true", dest="no_burn_in",
+                    help="also time the full solver without the coarse burn-in (burn_in_k = 0)")
     ap.add_argument("--jsonl", default=None, help="append the rows to this file")
     args = ap.parse_args(argv)
     with warnings.catch_warnings():  # warm-up: compile the kernels (cached afterwards) outside the timing
@@ -63,19 +66,23 @@ def main(argv=None) -> int:
         rows.append(bench("full", args.grains, args.seed, k=args.k, accelerate=False))
     if args.numpy:  # the same full solve on the numpy path (no compiled kernels)
         rows.append(bench("full", args.grains, args.seed, kernels=False, k=args.k))
+    if args.no_burn_in:  # every iteration at k candidates
+        rows.append(bench("full", args.grains, args.seed, k=args.k, burn_in_k=0))
     ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
     # at equal final residual: the full solver's residual (and lag residual) first at or below the
     # residual msa-1 converged with (its noise floor is higher: one candidate per grain)
     target = rows[0]["final_residual"]
-    h = bench.histories[("full", True, True)]
-    r, rl, wall = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time"))
-    hit = np.nonzero((r <= target) & (rl <= 1.5 * target))[0]
+    h = bench.histories[("full", True, True, 8)]
+    r, rl, wall, cand = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time", "candidates"))
+    # only iterations at the full k count: a coarse burn-in iteration's residual says nothing of k's bias
+    hit = np.nonzero((r <= target) & (rl <= 1.5 * target) & (cand == args.k))[0]
     t_eq = float(wall[hit[0]]) if hit.size else float("nan")
     summary = {"full_over_msa1_time_ratio_to_own_convergence": ratio,
                "msa1_final_residual": target, "full_seconds_to_that_residual": t_eq,
                "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}
     for extra in rows[3:]:  # the variants against the default full solve, same run
-        tag = "plain" if extra.get("accelerate") is False else "numpy"
+        tag = ("plain" if extra.get("accelerate") is False else
+               "no_burn_in" if extra.get("burn_in_k") == 0 else "numpy")
         summary[f"full_{tag}_over_default_time_ratio"] = (extra["seconds_to_convergence"]
                                                           / rows[2]["seconds_to_convergence"])
     lines = [json.dumps(r) for r in rows + [summary]]

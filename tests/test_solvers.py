@@ -405,3 +405,23 @@ def test_jackknife_needs_independent_candidates():
     sd = np.sqrt(p["iid16"] / (0.05 * 4 * 4 * 20_000 * 0.9))
     assert abs(p["iid4"] - p["iid16"]) < 5 * sd, (p, sd)
     assert abs(p["strat4"] - p["iid16"]) > 10 * sd, (p, sd)
+
+
+def test_coarse_burn_in_keeps_the_fixed_point():
+    """burn_in_k = 4 candidates until the residual and the lag residual near the floor, then k = 16:
+    only iterations at k = 16 enter the convergence test and the pooled sample, and the fixed point
+    is that of the run at k = 16 throughout (same seed, so the same fabric) within 4 x the noise
+    floor, as for the start laws.  A driver that pooled or converged on coarse iterations would carry
+    the k = 4 bias (L1 about 0.01 here, several floors) or a (n, 4) sample."""
+    cfg = dict(method="full", n_grains=N, k=16)
+    coarse = solve(Scene(), SolverConfig(**cfg, burn_in_k=4), seed=11)
+    plain = solve(Scene(), SolverConfig(**cfg, burn_in_k=0), seed=11)
+    assert coarse.converged and plain.converged
+    cand = np.asarray(coarse.result.history["candidates"])
+    assert cand[0] == 4 and cand[-1] == 16
+    first_fine = int(np.argmax(cand == 16))
+    assert np.all(cand[first_fine:] == 16) and np.all(cand[:first_fine] == 4)  # one switch, for good
+    assert coarse.result.converged_at - first_fine >= SolverConfig().lag  # r and r_lag both at k = 16
+    assert coarse.sample.weight.shape[1] == 16
+    assert np.all(np.asarray(plain.result.history["candidates"]) == 16)
+    assert l1(pf_histogram(coarse.sample), pf_histogram(plain.sample)) < 4 * floor(plain)
