@@ -84,12 +84,19 @@ def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, lo
     la2b2 = a2 * math.log(b2)
     last = n_x - 1.000001
     for i in prange(n):
+        c0, c1, c2, c3 = c[i, 0], c[i, 1], c[i, 2], c[i, 3]
+        d0, d1, d2, d3 = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
+        r0, r1, r2, r3 = rows[i, 0] * n_x, rows[i, 1] * n_x, rows[i, 2] * n_x, rows[i, 3] * n_x
+        lo_i, w_i = s_lo[i], width[i]
         for j in range(k):
-            s = s_lo[i] + (((j % strata) + r_strat[i, j]) / strata) * width[i]
-            g0 = 0.5 * (c[i, 0] + s * d[i, 0])
-            g1 = 0.5 * (c[i, 1] + s * d[i, 1])
-            g2 = 0.5 * (c[i, 2] + s * d[i, 2])
-            g3 = 0.5 * (c[i, 3] + s * d[i, 3])
+            if strata == 1:  # no integer modulo in the default (independent s): the same value
+                s = lo_i + r_strat[i, j] * w_i
+            else:
+                s = lo_i + (((j % strata) + r_strat[i, j]) / strata) * w_i
+            g0 = 0.5 * (c0 + s * d0)
+            g1 = 0.5 * (c1 + s * d1)
+            g2 = 0.5 * (c2 + s * d2)
+            g3 = 0.5 * (c3 + s * d3)
             G = g0 + g1 + g2 + g3
             u = ug[i, j] / (b2 if heavy[i, j] else b1)
             lu = math.log(u)
@@ -99,24 +106,10 @@ def mixture_candidates(s_lo, width, c, d, r_strat, ug, heavy, b1, b2, a1, a2, lo
             lG = math.log(G)
             logq = hi + math.log1p(math.exp(-abs(l1 - l2))) + lG
             t = u / G
-            lp = 0.0
-            for b in range(4):
-                gb = g0 if b == 0 else (g1 if b == 1 else (g2 if b == 2 else g3))
-                F = t * gb
-                row = rows[i, b] * n_x
-                x = F * inv_sdx - 0.5
-                if x < 0.0:
-                    x = 0.0
-                elif x > last:
-                    x = last
-                ix = int(x)
-                fr = x - ix
-                lo = flat[row + ix]
-                val = (flat[row + ix + 1] - lo) * fr + lo
-                xf = F * inv_scale
-                if xf > x_last:
-                    val = flat[row + n_x - 1] - tail_slope * (xf - x_last)
-                lp += val - log_scale
+            lp = (_log_p(t * g0, r0, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+            lp += (_log_p(t * g1, r1, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+            lp += (_log_p(t * g2, r2, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+            lp += (_log_p(t * g3, r3, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
             s_out[i, j] = s
             t_out[i, j] = t
             G_out[i, j] = G
@@ -176,6 +169,24 @@ if AVAILABLE:
 else:  # pragma: no cover
     def _inline(f):
         return f
+
+
+@_inline
+def _log_p(F, row, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale):  # pragma: no cover - compiled
+    """log P(F | row) in grid units, as ``DensityEstimate.log_pdf_rows`` before its - log(scale)."""
+    x = F * inv_sdx - 0.5
+    if x < 0.0:
+        x = 0.0
+    elif x > last:
+        x = last
+    ix = int(x)
+    fr = x - ix
+    lo = flat[row + ix]
+    val = (flat[row + ix + 1] - lo) * fr + lo
+    xf = F * inv_scale
+    if xf > x_last:
+        val = flat[row + n_x - 1] - tail_slope * (xf - x_last)
+    return val
 
 
 @_inline

@@ -16,13 +16,20 @@ ensemble are drawn, in chunks of ``chunk`` grains, with no further iteration:
 3. every requested statistic adds the chunk's grains to fixed-bin float64
    histograms (and sufficient sums).
 
+The map of a full solution is applied with ``candidates`` loads per grain (default
+:data:`SAMPLE_CANDIDATES` = 8, jackknifed weights; the solve's own k is usually
+32): the ratio bias of the self-normalised weights is then of order 1/k^2 in any
+statistic; ``python -m studies.sample_benchmark --bias`` measures it against 128.
+
 Chunk ``i`` always uses the generator of ``SeedSequence(seed).spawn(n)[i]``
 (built directly as ``SeedSequence(seed, spawn_key=(i,))``, the same thing,
 so the plan costs no memory), whoever computes it, and the chunks' sums are
 added in chunk order (a left fold: in process, or on a Dask cluster as a
 chain of additions), so the result does not depend on the number of workers
-and the in-process and distributed sums are bitwise identical.  Memory is
-bounded by the chunk size (and, on a cluster, by a window of chunks in flight).
+and the in-process and distributed sums are bitwise identical.  In process the
+chunks run on ``threads`` threads at once (numpy's bulk draws and the compiled
+kernels release the GIL), folded in the same order.  Memory is bounded by the
+chunk size times the chunks in flight (2 per thread, or per worker on a cluster).
 
 Adding a statistic is one function registered in :data:`STATS` with
 :func:`register`: it receives a :class:`Block` of grains and returns a dict of

@@ -76,8 +76,8 @@ def main(argv=None) -> int:
     cores = default_threads()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sample(ds, 200_000, seed=0, stats=["pst", "pair", "upsilon"], threads=1)  # compile the kernels
         n = args.grains
+        sample(ds, min(n, 200_000), seed=0, stats=["pst", "pair", "upsilon"], threads=1)  # compile the kernels
         rows = [_rate(ds, n, ["pst"], 8, threads=1), _rate(ds, n, ["pst"], 8, threads=cores),
                 _rate(ds, n, ["pst"], 32, threads=cores), _rate(ds, n, ["pst", "pair", "upsilon"], 8, threads=cores)]
         if args.dask:

@@ -325,3 +325,16 @@ def test_cli_refuses_a_file_that_is_not_a_solution(tmp_path, capsys):
     code, err = _cli(["sample", str(tmp_path / "missing.nc"), "--grains", "10", "--stat", "pst", "--out",
                       str(out)], capsys)
     assert code == 2 and "no such file" in err and not out.exists()
+
+
+def test_sample_benchmark_runs(solution_path, capsys):
+    """The throughput study's rows (speed is measured there, never asserted)."""
+    import json
+
+    from studies import sample_benchmark
+
+    assert sample_benchmark.main([str(solution_path), "--grains", "3000"]) == 0
+    rows = [json.loads(line) for line in capsys.readouterr().out.strip().splitlines()]
+    assert [r["stats"] for r in rows] == ["pst", "pst", "pst", "pst,pair,upsilon"]
+    assert [r["candidates"] for r in rows] == [8, 8, 32, 8]
+    assert all(r["grains_per_second"] > 0 and r["n_grains"] == 3000 for r in rows)
