@@ -86,7 +86,7 @@ def build_dataset(sol: "Solution") -> xr.Dataset:
     res, scene, cfg = sol.result, sol.scene, sol.config
     # observables from at most 8 candidates per grain (systematic resampling, fixed seed): unbiased,
     # and a k = 32 solution's pooled grains would otherwise mean 10^8 contacts to histogram
-    sample = res.pooled.thin(8, np.random.default_rng(np.random.SeedSequence([sol.seed, 8])))
+    sample = res.pooled.thin(8, np.random.default_rng(np.random.SeedSequence([sol.seed, 8]))).frozen()
     F, theta, wc = sample.contacts()
     data: dict[str, xr.Variable] = {}
     coords: dict[str, xr.Variable] = {}

@@ -192,9 +192,10 @@ def rotated_loads(sample, phi: float) -> tuple[np.ndarray, np.ndarray]:
     wx, wy : ndarray, shape (n, k)
     """
     F = sample.forces()                                   # (n, k, 4)
-    cx = np.cos(sample.theta - phi)[:, None, :]           # (n, 1, 4)
-    cy = np.sin(sample.theta - phi)[:, None, :]           # cos(theta - phi - pi/2)
-    return (F * np.clip(cx, 0.0, None)).sum(axis=-1), (F * np.clip(cy, 0.0, None)).sum(axis=-1)
+    cx = np.clip(np.cos(sample.theta - phi), 0.0, None)   # (n, 4)
+    cy = np.clip(np.sin(sample.theta - phi), 0.0, None)   # cos(theta - phi - pi/2)
+    # einsum: no (n, k, 4) temporaries, a fixed order of summation over the 4 contacts
+    return np.einsum("nkc,nc->nk", F, cx), np.einsum("nkc,nc->nk", F, cy)
 
 
 def pdf_w(sample, rotations: np.ndarray, w_edges: np.ndarray, method: str = "hist",

@@ -205,6 +205,13 @@ class GrainSample:
     def subset(self, index) -> "GrainSample":
         return GrainSample(self.statics.subset(index), self.s[index], self.t[index], self.weight[index])
 
+    def frozen(self) -> "GrainSample":
+        """A read-only copy whose forces and contacts are computed once (for many observables of one sample)."""
+        arrays = [np.array(a) for a in (self.s, self.t, self.weight)]
+        for a in arrays:
+            a.setflags(write=False)
+        return _FrozenSample(self.statics, *arrays)
+
     def half(self, parity: int) -> "GrainSample":
         """Every other grain (parity 0 or 1): two independent halves for noise estimates."""
         return self.subset(slice(parity, None, 2))
@@ -220,3 +227,27 @@ class GrainSample:
         return GrainSample(statics, np.concatenate([g.s for g in samples]),
                            np.concatenate([g.t for g in samples]),
                            np.concatenate([g.weight for g in samples]))
+
+
+class _FrozenSample(GrainSample):
+    """:meth:`GrainSample.frozen`: s, t and weight are read-only, so forces and contacts can be kept."""
+
+    _forces = None
+    _contacts = None
+
+    def forces(self) -> np.ndarray:
+        if self._forces is None:
+            self._forces = super().forces()
+            self._forces.setflags(write=False)
+        return self._forces
+
+    def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if self._contacts is None:
+            F = self.forces()
+            # contiguous copies once: ravel() of the broadcast views would copy at every call
+            theta = np.ascontiguousarray(np.broadcast_to(self.theta[:, None, :], F.shape)).ravel()
+            w = np.ascontiguousarray(np.broadcast_to(self.weight[:, :, None], F.shape)).ravel()
+            for a in (theta, w):
+                a.setflags(write=False)
+            self._contacts = (F.ravel(), theta, w)
+        return self._contacts

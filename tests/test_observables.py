@@ -385,3 +385,18 @@ def test_fits_never_raise(bad):
             assert out["message"]
             assert all(np.isnan(out[n]) for n in out["names"])
     assert not any(o["ok"] for o in outs)
+
+
+def test_frozen_sample_keeps_forces_and_contacts_read_only():
+    """build_dataset computes forces and contacts once on a frozen copy: the same numbers as the
+    sample's, and a write to the copy (which would stale the kept forces) is refused."""
+    rng = np.random.default_rng(21)
+    g = _grain_sample(2000, rng, k=3)
+    fz = g.frozen()
+    assert np.array_equal(fz.forces(), g.forces()) and fz.forces() is fz.forces()
+    for a, b in zip(fz.contacts(), g.contacts()):
+        assert np.array_equal(a, b)
+    with pytest.raises(ValueError):
+        fz.t[0, 0] = 1.0
+    g.t[0, 0] = 5.0  # the original stays writable and independent of the copy
+    assert fz.t[0, 0] != 5.0
