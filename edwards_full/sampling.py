@@ -316,6 +316,7 @@ def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[st
         sink.clear()
         grains, diag = draw_chunk(law, size, rng)
         caught = list(sink)
+        _THREAD.sink = None  # the statistics' own warnings are shown, as on one thread
     accs: dict[str, dict[str, np.ndarray]] = {}
     for lo in range(0, grains.n, BLOCK):
         block = Block(law, grains, slice(lo, min(lo + BLOCK, grains.n)))  # shared: forces computed once
