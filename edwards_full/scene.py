@@ -83,14 +83,14 @@ class Symmetry:
             return np.zeros_like(theta)
         if self.level == "full":
             return np.mod(theta, 2 * np.pi)
-        # the angle to the x axis, arctan2(|sin|, |cos|) in [0, pi/2], without the trigonometry:
-        # x = theta mod pi/2 in even quadrants, pi/2 - x in odd ones
         from . import _kernels
 
-        if _kernels.enabled() and theta.size > 4096:
-            out = np.empty_like(theta)
+        if _kernels.enabled() and theta.size > 4096:  # the same numbers in one compiled pass
+            out = np.empty(theta.shape)  # C order: the kernel writes through a flat view
             _kernels.reduce_angles(np.ascontiguousarray(theta), 2 if self.level == "quarter-mirror" else 1, out)
             return out
+        # the angle to the x axis, arctan2(|sin|, |cos|) in [0, pi/2], without the trigonometry:
+        # x = theta mod pi/2 in even quadrants, pi/2 - x in odd ones
         half_pi = np.pi / 2
         x = np.mod(theta, half_pi)
         if self.level == "quarter-mirror":  # also folded about pi/4: the same in every quadrant

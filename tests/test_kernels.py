@@ -113,10 +113,12 @@ def test_compiled_angle_reduction_is_bitwise_numpy(level, monkeypatch):
 
     theta = np.random.default_rng(2).uniform(-10, 10, (5000, 4))
     theta[:8] = np.arange(8)[:, None] * (np.pi / 4)  # quadrant boundaries
+    inputs = (theta, np.asfortranarray(theta), theta[:, ::2], theta.T)  # any memory layout
     monkeypatch.setattr(_kernels, "ENABLED", True)
-    a = Symmetry(level).reduce(theta)
+    got = [Symmetry(level).reduce(x) for x in inputs]
     monkeypatch.setattr(_kernels, "ENABLED", False)
-    assert np.array_equal(a, Symmetry(level).reduce(theta))
+    for x, a in zip(inputs, got):
+        assert np.array_equal(a, Symmetry(level).reduce(x))
 
 
 def test_compiled_quartered_fabric_is_bitwise_numpy(monkeypatch):
