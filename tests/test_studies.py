@@ -56,3 +56,18 @@ def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     assert np.all(ds.L1_to_largest_k.sel(k=16).values == 0)
     assert np.all(ds.L1_seed_to_seed.values > 0)
     assert np.all(ds.converged.values == 1)
+
+
+def test_anisotropy_breakdown_records_the_history(tmp_path):
+    """The study writes, per ratio, the per-iteration tail rate, ESS and multipliers the README quotes.
+    At ratio 1.5 the solver must not pass for a solution: not converged, or flagged with warnings."""
+    from studies import anisotropy_breakdown
+
+    out = tmp_path / "ab.json"
+    assert anisotropy_breakdown.main(["--ratios", "1.5", "--grains", "3000", "--max-iter", "10",
+                                      "--out", str(out)]) == 0
+    (row,) = json.loads(out.read_text())
+    h = row["history"]
+    assert row["ratio"] == 1.5 and len(h["tail_rate"]) == len(h["ess"]) >= 1
+    assert all(np.isfinite(h["lambda_x"]))
+    assert row["status"] != "converged" or row["warnings"]
