@@ -200,7 +200,6 @@ class FixedPointDriver:
         # then config.k for good; only iterations at config.k count towards convergence and pooling
         coarse_k = int(getattr(self.solver, "burn_in_k", cfg.k))
         coarse = coarse_k < cfg.k and not any(c == cfg.k for c in hist["candidates"])
-        n_fine = sum(1 for c in hist["candidates"] if c == cfg.k)
         t0 = time.perf_counter() - (hist["wall_time"][-1] if hist["wall_time"] else 0.0)
         if state is None:
             state = self.solver.initial_state(start, rng)
@@ -216,7 +215,6 @@ class FixedPointDriver:
                 if hasattr(self.solver, "k_active"):
                     self.solver.k_active = k_now
                 state, sample, diag = self.solver.step(state, rng)
-                n_fine += k_now == cfg.k
                 pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
                 floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
                 r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
@@ -252,7 +250,8 @@ class FixedPointDriver:
                     coarse = False  # from the next iteration on: config.k
                 if converged_at is None:
                     ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
-                          and n_fine > cfg.lag  # r1 and rlag compare iterations at config.k only
+                          # r1 and rlag compare iterations at config.k only
+                          and hist["candidates"].count(float(cfg.k)) > cfg.lag
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
                     if streak >= cfg.n_stable:

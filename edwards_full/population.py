@@ -242,12 +242,8 @@ class _FrozenSample(GrainSample):
         return self._forces
 
     def contacts(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        if self._contacts is None:
-            F = self.forces()
-            # contiguous copies once: ravel() of the broadcast views would copy at every call
-            theta = np.ascontiguousarray(np.broadcast_to(self.theta[:, None, :], F.shape)).ravel()
-            w = np.ascontiguousarray(np.broadcast_to(self.weight[:, :, None], F.shape)).ravel()
-            for a in (theta, w):
+        if self._contacts is None:  # the base's flattened copies, made once (on the kept forces)
+            self._contacts = super().contacts()
+            for a in self._contacts:
                 a.setflags(write=False)
-            self._contacts = (F.ravel(), theta, w)
         return self._contacts

@@ -712,7 +712,8 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
     n_grains = _check_int("number of grains", n_grains, 1)
     chunk = _check_int("chunk", chunk, 1)
     candidates = _check_int("candidates", SAMPLE_CANDIDATES if candidates is None else candidates, 2)
-    threads = default_threads() if threads is None else _check_int("threads", threads, 1)
+    if threads is not None:
+        threads = _check_int("threads", threads, 1)
     seed = _check_int("seed", seed, 0)
     names = _check_stats(stats)
     if sum(x is not None for x in (workers, scheduler, client)) > 1:
@@ -748,6 +749,7 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         acc, interrupted, where = _run_dask(law, names, n_grains, chunk, seed, n_chunks, workers, scheduler,
                                             client, progress, t0, max_in_flight)
     else:
+        threads = default_threads() if threads is None else threads  # only in process: it may run a kernel
         acc, interrupted = _run_local(law, names, n_grains, chunk, seed, n_chunks, progress, t0, threads)
         if threads > 1 and n_chunks > 1:
             where = f"in-process, {threads} threads"
