@@ -203,7 +203,9 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
         msg = (f"the loads miss the scene's stress: <w_x>/<w_y> = {mx / my:.4f} against {tx / ty:.4f}, "
                f"<t> = {mx + my:.4f} against {tx + ty:.4f} (stress control {solver.control!r}, last lambda "
                f"{result.history['lambda_x'][-1]:.3g}, {result.history['lambda_y'][-1]:.3g}); the anisotropy "
-               "is beyond what the grains' stable intervals and the candidates reach")
+               "is beyond what this fabric's grains and the tilt reach (the full solver's semidefinite tilt "
+               "saturates near 1.23 on the paper's isotropic fabric: an anisotropic fabric carries more, "
+               "see studies/anisotropic_stress.py)")
         warnings.warn(StressTargetWarning(msg), stacklevel=3)
         result.converged = False
         result.status = "stress-target-missed"

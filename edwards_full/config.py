@@ -57,6 +57,13 @@ class SolverConfig:
         ``rescale``: flat rescale to the target <t> (isotropic stress only);
         ``tilt``: Lagrange multipliers by exponential tilting; ``auto``:
         rescale for isotropic stress, tilt otherwise.
+    tilt_form : {"semidefinite", "antisymmetric"}
+        Full solver, anisotropic stress (the ratio by a tilt, the scale by a flat rescale):
+        ``semidefinite`` (default) penalises only the load that must shrink,
+        lambda = (0, l) for <w_x>/<w_y> above the untilted one; ``antisymmetric`` uses
+        lambda = (-l, l), which grows along pairs of opposite contacts on the major axis:
+        the force tail there falls iteration after iteration and the law has no fixed point
+        (studies/anisotropic_stress.py).
     model : str
         ``auto`` (the scene's symmetry) or a symmetry level at least as large.
     grid : GridSpec
@@ -103,6 +110,7 @@ class SolverConfig:
     pool_factor: int = 4
     bank_factor: int = 4
     stress_control: str = "auto"
+    tilt_form: str = "semidefinite"
     model: str = "auto"
     grid: GridSpec = field(default_factory=GridSpec)
     bandwidth_factor: float = 1.0
@@ -137,6 +145,8 @@ class SolverConfig:
         need(self.pool_factor >= 1 and self.bank_factor >= 1, "pool_factor and bank_factor must be >= 1")
         need(self.stress_control in ("auto", "rescale", "tilt"),
              f"unknown stress control {self.stress_control!r}; choose auto, rescale or tilt")
+        need(self.tilt_form in ("semidefinite", "antisymmetric"),
+             f"unknown tilt form {self.tilt_form!r}; choose semidefinite or antisymmetric")
         need(self.model == "auto" or self.model in SYMMETRY_LEVELS,
              f"unknown model {self.model!r}; choose auto or one of {', '.join(SYMMETRY_LEVELS)}")
         need(self.bandwidth_factor > 0, f"bandwidth factor must be positive, got {self.bandwidth_factor}")

@@ -276,7 +276,7 @@ class FullSolver:
         return replace(new, density=_extrapolate_density(old.density, new.density, c))
 
     def step(self, state: FullState, rng: np.random.Generator,
-             estimate: bool = True) -> tuple[FullState, GrainSample, dict]:
+             estimate: bool = True, solve_lambda: bool = True) -> tuple[FullState, GrainSample, dict]:
         """One application of the map.
 
         Parameters
@@ -287,6 +287,10 @@ class FullSolver:
             Estimate the next law from the weighted contacts (pass 2).  A sampler
             drawing grains from a converged law needs only the grains: False
             returns ``state`` unchanged as the next state.
+        solve_lambda : bool
+            Solve the multipliers on these grains (anisotropic stress); False keeps
+            ``state.lam``, so fresh grains test whether the law's own lambda gives the
+            scene's stress.
         """
         cfg, st = self.config, self.statics
         n = st.n
@@ -321,11 +325,11 @@ class FullSolver:
         lam = state.lam
         if self.control == "tilt":
             w_x, w_y = 0.5 * t * (1 + s), 0.5 * t * (1 - s)
-            if not self.hybrid:
+            if solve_lambda and not self.hybrid:
                 lam = self._solve_lambda(lam, logw, w_x, w_y)
-            else:
-                # the ratio by a tilt along w_x - w_y, the scale by a flat rescale below: a 2-D tilt
-                # over k candidates per grain would need |lambda| far beyond what k draws resolve
+            elif solve_lambda:
+                # the ratio by a 1-D tilt, the scale by a flat rescale below: a 2-D tilt over
+                # k candidates per grain would need |lambda| far beyond what k draws resolve
                 lam = self._solve_anisotropy(lam, logw, w_x, w_y)
             logw -= lam[0] * w_x + lam[1] * w_y
         fused_weights = _kernels.enabled() and type(self).normalise is FullSolver.normalise
@@ -462,31 +466,52 @@ class FullSolver:
                 f"{diag['ess_min']:.3g}, global {diag['ess_global']:.3g} (k = {self.config.k})"), stacklevel=3)
 
     def _solve_anisotropy(self, lam0, logw, w_x, w_y):
-        """lambda_x = -lambda_y = l with mean(w_x) / mean(w_y) = target ratio (a 1-D monotone root)."""
+        """The multipliers that give mean(w_x) / mean(w_y) = target ratio (a 1-D monotone root in l).
+
+        ``tilt_form='semidefinite'`` (default): lambda = (max(-l, 0), max(l, 0)), only the load that
+        must shrink is penalised, so the tilt never grows along any load (an indefinite tilt grows
+        along a pair of opposite contacts on the major axis, and the tail of P(F | theta) there then
+        falls by |lambda| <F> every iteration: no fixed point).  ``'antisymmetric'``:
+        lambda = (-l, l).
+        """
         from scipy.optimize import brentq
 
         rho = self.target[0] / self.target[1]
-        b, a = w_x - w_y, w_x - rho * w_y
+        a = w_x - rho * w_y
         scale = float(np.mean(w_x + w_y))
+        semi = self.config.tilt_form == "semidefinite"
+
+        def lam_of(l):
+            return np.array([max(-l, 0.0), max(l, 0.0)]) if semi else np.array([-l, l])
+
+        jack = self.config.weights == "jackknife"
 
         def g(l):
-            W, _ = normalise_log_weights(logw - l * b)
-            return float(np.mean(np.sum(W * a, axis=1))) / scale
+            lx, ly = lam_of(l)
+            W, _ = normalise_log_weights(logw - (lx * w_x + ly * w_y))
+            if jack:  # the ratio of the weights the contacts get (the 1/k bias moves it by ~1 % at ESS 0.3)
+                if _kernels.enabled():
+                    _kernels.jackknife_rows(W)  # in place: W is this call's own
+                else:
+                    W = jackknife_weights(W)
+            return -float(np.mean(np.sum(W * a, axis=1))) / scale
 
-        lim = 10.0 / scale
-        lo = hi = float(np.clip(lam0[0], -lim, lim))
+        l0 = (lam0[1] - lam0[0]) if semi else -lam0[0]
+        # a semidefinite tilt only ever penalises, so it may be strong; an indefinite one is held back
+        lim = (50.0 if semi else 10.0) / scale
+        lo = hi = float(np.clip(l0, -lim, lim))
         g0 = g(lo)
         step = 0.1 / scale
-        # g falls as l grows (the tilt moves weight from w_x to w_y); bracket the root
+        # g falls as l grows (the tilt moves weight from w_y to w_x); bracket the root
         while g0 * g(hi) > 0 and abs(hi) < lim:
             hi = float(np.clip(hi + (step if g0 > 0 else -step), -lim, lim))
             step *= 2
         if g0 * g(hi) > 0:
             self.tilt_reached = False
-            return np.array([hi, -hi])
+            return lam_of(hi)
         self.tilt_reached = True
         l = lo if g0 == 0 else brentq(g, min(lo, hi), max(lo, hi), xtol=1e-10 / scale)
-        return np.array([l, -l])
+        return lam_of(l)
 
     def _solve_lambda(self, lam0, logw, w_x, w_y):
         def moments(lam):

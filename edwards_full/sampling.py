@@ -270,8 +270,13 @@ def add_partials(a: Partial, b: Partial) -> Partial:
                    tuple((cls, n, msg) for cls, (n, msg) in sorted(seen.items())))
 
 
-def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSample, dict]:
-    """Fresh grains of the law's ensemble: fabric, statics and one application of the solver's map."""
+def draw_chunk(law: Law, size: int, rng: np.random.Generator,
+               solve_lambda: bool = True) -> tuple[GrainSample, dict]:
+    """Fresh grains of the law's ensemble: fabric, statics and one application of the solver's map.
+
+    ``solve_lambda=False`` (full solver) keeps the law's multipliers instead of solving them
+    on these grains: the stress the fresh grains carry is then an out-of-sample check.
+    """
     from .full import FullSolver, FullState
     from .msa import MSASolver, MSAState
 
@@ -290,7 +295,8 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator) -> tuple[GrainSamp
         F = dens.sample(dens.theta_index(dens.symmetry.reduce(theta)).ravel(), rng)
         th = theta.ravel()
         state = MSAState(np.abs(F * np.cos(th)), np.abs(F * np.sin(th)), lam, None)
-    _, grains, diag = (solver.step(state, rng, estimate=False) if isinstance(state, FullState)
+    _, grains, diag = (solver.step(state, rng, estimate=False, solve_lambda=solve_lambda)
+                       if isinstance(state, FullState)
                        else solver.step(state, rng))
     return grains, diag
 

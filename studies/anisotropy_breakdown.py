@@ -8,6 +8,10 @@ rate of P(F) per <F> (``tail_rate``), the multipliers, the mean per-grain ESS, t
 reached ratio, with the warnings raised.  At 1.1 the solve converges; from about 1.2 the tail rate
 falls iteration after iteration to its floor (0.05) while the weights degenerate: the tilt
 e^{|lambda| (w_x - w_y)} grows along s -> 1, and self-consistency lowers the tail that bounded it.
+
+This study keeps the antisymmetric tilt lambda = (-l, l) it was written for (``--tilt-form``); the
+solver's default is now the semidefinite tilt lambda = (0, l), which has a fixed point; see
+studies/anisotropic_stress.py for why and for a scene that reaches 1.5.
 """
 from __future__ import annotations
 
@@ -24,13 +28,13 @@ from edwards_full import Scene, SolverConfig, Stress, solve
 from edwards_full.fixedpoint import SolverFailure
 
 
-def run(ratio: float, grains: int, seed: int = 4, max_iter: int = 40) -> dict:
+def run(ratio: float, grains: int, seed: int = 4, max_iter: int = 40, tilt_form: str = "antisymmetric") -> dict:
     scene = Scene(stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
     t0 = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
-            sol = solve(scene, SolverConfig(method="full", n_grains=grains, max_iter=max_iter), seed=seed)
+            sol = solve(scene, SolverConfig(method="full", n_grains=grains, max_iter=max_iter, tilt_form=tilt_form), seed=seed)
             hist, status, reached = sol.result.history, sol.result.status, None
             s = sol.sample
             reached = float(np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y))
@@ -39,7 +43,7 @@ def run(ratio: float, grains: int, seed: int = 4, max_iter: int = 40) -> dict:
             reached = None
     keep = ("residual", "residual_lag", "noise_floor", "ess", "tail_rate", "lambda_x", "lambda_y",
             "mean_w_x", "mean_w_y", "candidates")
-    return {"ratio": ratio, "grains": grains, "seed": seed, "status": status, "reached_ratio": reached,
+    return {"ratio": ratio, "grains": grains, "seed": seed, "tilt_form": tilt_form, "status": status, "reached_ratio": reached,
             "seconds": time.perf_counter() - t0,
             "warnings": sorted({type(w.message).__name__ for w in caught}),
             "history": {k: [float(x) for x in hist[k]] for k in keep if k in hist}}
@@ -50,9 +54,10 @@ def main(argv=None) -> int:
     ap.add_argument("--ratios", type=float, nargs="+", default=[1.1, 1.2, 1.5])
     ap.add_argument("--grains", type=int, default=20_000)
     ap.add_argument("--max-iter", type=int, default=40, dest="max_iter")
+    ap.add_argument("--tilt-form", default="antisymmetric", dest="tilt_form", choices=("antisymmetric", "semidefinite"))
     ap.add_argument("--out", default="data/anisotropy_breakdown.json")
     args = ap.parse_args(argv)
-    rows = [run(r, args.grains, max_iter=args.max_iter) for r in args.ratios]
+    rows = [run(r, args.grains, max_iter=args.max_iter, tilt_form=args.tilt_form) for r in args.ratios]
     for r in rows:
         h = r["history"]
         print(f"ratio {r['ratio']}: {r['status']}, reached {r['reached_ratio']}, warnings {r['warnings']}\n"

@@ -13,7 +13,7 @@ import warnings
 import numpy as np
 import pytest
 
-from edwards_full import Scene, SolverConfig, Stress, solve
+from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
 from edwards_full.config import ConfigError
 from edwards_full.fixedpoint import (FixedPointDriver, NonConvergenceWarning, SolverFailure, pf_histogram,
                                      residual_grid)
@@ -186,16 +186,26 @@ def test_k_one_is_refused():
 
 
 def test_tilt_reaches_an_anisotropic_stress():
-    """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5, the full solver at 1.1."""
-    for method, ratio in (("msa-1", 1.5), ("full", 1.1)):
-        scene = Scene(stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
-        sol = solve(scene, SolverConfig(method=method, n_grains=10_000, max_iter=40), seed=4)
+    """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5; the full solver at 1.1 and
+    1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta (its untilted ratio is
+    1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
+    the load that must shrink carries a multiplier (an antisymmetric one has no fixed point)."""
+    aniso = Fabric(kind="anisotropic", epsilon=0.9, quartered=False)
+    cases = (("msa-1", 1.5, Fabric(), 10_000, 0.5), ("full", 1.1, Fabric(), 10_000, 0.5),
+             ("full", 1 / 1.1, Fabric(), 5_000, 0.5), ("full", 1.5, aniso, 10_000, 0.25))
+    for method, ratio, fabric, n, ess_min in cases:
+        scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
+        sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40), seed=4)
         s = sol.sample
         got = np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)
-        assert got == pytest.approx(ratio, rel=0.01)
+        assert got == pytest.approx(ratio, rel=0.01), (method, ratio)
         assert sol.converged and sol.dataset.attrs["stress_control"] == "tilt"
-        assert sol.result.history["ess"][-1] > 0.5
-        assert abs(sol.dataset.attrs["lambda_x"] - sol.dataset.attrs["lambda_y"]) > 0
+        assert sol.result.history["ess"][-1] > ess_min
+        lx, ly = sol.dataset.attrs["lambda_x"], sol.dataset.attrs["lambda_y"]
+        assert abs(lx - ly) > 0
+        if method == "full":  # the multiplier sits on the minor load only
+            major, minor = (lx, ly) if ratio > 1 else (ly, lx)
+            assert major == 0 and minor > 0, (ratio, lx, ly)
 
 
 def test_full_solver_breakdown_under_strong_stress_anisotropy_is_flagged():
@@ -245,6 +255,7 @@ def test_jackknife_removes_the_ratio_bias():
     (dict(n_grains=0), "number of grains"), (dict(n_grains=-5), "number of grains"),
     (dict(method="msa-3"), "unknown method"), (dict(damping=0.0), "damping"),
     (dict(bandwidth_factor=-1.0), "bandwidth"), (dict(start="gaussian"), "start law"),
+    (dict(tilt_form="symmetric"), "tilt form"),
 ])
 def test_bad_config_is_refused(kw, match):
     with pytest.raises(ConfigError, match=match):

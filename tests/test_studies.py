@@ -58,6 +58,29 @@ def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     assert np.all(ds.converged.values == 1)
 
 
+def test_anisotropic_stress_study_runs(tmp_path):
+    """The study writes its three parts; the semidefinite rows carry lambda_x = 0 (the form the
+    solver uses), the antisymmetric row a nonzero lambda_x, and the trace one row per iteration."""
+    from studies import anisotropic_stress
+
+    out = tmp_path / "as.json"
+    assert anisotropic_stress.main(["--grains", "2000", "--seeds", "1", "--epsilons", "--max-iter", "8",
+                                    "--trace-iter", "2", "--trace-grains", "2000", "--fresh-chunks", "2",
+                                    "--fresh-grains", "2000", "--k-check", "0", "--out", str(out),
+                                    "--markdown", str(tmp_path / "as.md"),
+                                    "--figure", str(tmp_path / "trace.png")]) == 0
+    got = json.loads(out.read_text())
+    assert [r["epsilon"] for r in got["natural"]] == [0.0]
+    (semi,) = got["target"]["semidefinite"]
+    assert semi["lambda_x"] == 0 and semi["lambda_y"] > 0
+    assert got["target"]["antisymmetric"]["lambda_x"] < 0
+    assert [len(tr["kappa_x"]) for tr in got["trace"]] == [2, 2]
+    # fresh grains at the law's own lambda: per-chunk SD of the ratio 0.0022 at 10^5 grains
+    # (data/anisotropic_stress.json), so about 0.011 for the mean of 2 chunks of 2000; 0.05 is 4.5 of those
+    assert abs(got["target"]["fresh"]["mean"] / 1.5 - 1) < 0.05
+    assert (tmp_path / "trace.png").stat().st_size > 0
+
+
 def test_anisotropy_breakdown_records_the_history(tmp_path):
     """The study writes, per ratio, the per-iteration tail rate, ESS and multipliers the README quotes.
     At ratio 1.5 the solver must not pass for a solution: not converged, or flagged with warnings."""
