@@ -271,11 +271,13 @@ def add_partials(a: Partial, b: Partial) -> Partial:
 
 
 def draw_chunk(law: Law, size: int, rng: np.random.Generator,
-               solve_lambda: bool = True) -> tuple[GrainSample, dict]:
+               solve_lambda: bool = False) -> tuple[GrainSample, dict]:
     """Fresh grains of the law's ensemble: fabric, statics and one application of the solver's map.
 
-    ``solve_lambda=False`` (full solver) keeps the law's multipliers instead of solving them
-    on these grains: the stress the fresh grains carry is then an out-of-sample check.
+    The full solver's multipliers are the law's own (the converged fixed point: no further
+    adaptation, and the stress the fresh grains carry is an out-of-sample check; on
+    <w_x>/<w_y> = 1.5, data/anisotropic_stress.md: 1.5013 +- 0.0007 from 10^6 grains);
+    ``solve_lambda=True`` solves them on each chunk's grains instead, as an iteration does.
     """
     from .full import FullSolver, FullState
     from .msa import MSASolver, MSAState

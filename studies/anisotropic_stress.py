@@ -88,7 +88,7 @@ def fresh_ratio(solution, chunks: int, size: int, seed: int = 7) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         for i in range(chunks):
-            g, _ = draw_chunk(law, size, np.random.default_rng(chunk_seed(seed, i)), solve_lambda=False)
+            g, _ = draw_chunk(law, size, np.random.default_rng(chunk_seed(seed, i)))  # the law's own lambda
             r.append(reached_ratio(g))
     return {"chunks": chunks, "grains_per_chunk": size, "lambda": list(law.lam), "ratios": r,
             "mean": float(np.mean(r)), "se": float(np.std(r, ddof=1) / np.sqrt(chunks)) if chunks > 1 else float("nan")}

@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from edwards_full import Scene, SolverConfig, solve
+from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
 from edwards_full import sampling
 from edwards_full.cli import main
 from edwards_full.io import read
 from edwards_full.sampling import (STATS, SamplingError, add_partials, chunk_seed, compute_chunk,
-                                   law_from_dataset, register, sample)
+                                   draw_chunk, law_from_dataset, register, sample)
 
 ALL = ["pst", "pair", "upsilon"]
 N, CHUNK, SEED = 2400, 600, 11
@@ -73,6 +73,25 @@ def test_repeatable_and_independent_of_the_order_chunks_are_computed(solution, r
     # a different seed gives different grains
     other = sample(solution, N, SEED + 1, stats=["pst"], chunk=CHUNK)
     assert not np.array_equal(other.pst_weight.values, reference.pst_weight.values)
+
+
+def test_fresh_grains_keep_the_solution_lambda_and_its_stress():
+    """Grains drawn from an anisotropic solution use its own multipliers (no further iteration), and
+    they carry its stress: <w_x>/<w_y> = 1.5 on the fabric 1 + 0.9 cos 2 theta.  Re-solving lambda
+    per chunk would give back the target exactly and a lambda other than the law's."""
+    scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.9, quartered=False), stress=Stress(0.6, 0.4))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=30), seed=2)
+        law = law_from_dataset(sol.dataset)
+        g, diag = draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 0)))
+    assert law.lam[0] == 0 and law.lam[1] > 0
+    assert (diag["lambda_x"], diag["lambda_y"]) == tuple(law.lam)
+    ratio = np.sum(g.weight * g.w_x) / np.sum(g.weight * g.w_y)
+    # per-chunk SD of the ratio 0.0022 at 10^5 grains (data/anisotropic_stress.json), 0.005 at
+    # 2 x 10^4; lambda from 3000 grains adds about 0.013 (the same SD scaled to 3000): 0.05 > 3.5 SD
+    assert abs(ratio / 1.5 - 1) < 0.05
+    assert ratio != pytest.approx(1.5, abs=1e-9)  # out of sample: not forced
 
 
 def test_mixture_proposal_is_fitted_once_by_a_fixed_pilot(solution):
