@@ -332,14 +332,18 @@ class FullSolver:
                 # k candidates per grain would need |lambda| far beyond what k draws resolve
                 lam = self._solve_anisotropy(lam, logw, w_x, w_y)
             logw -= lam[0] * w_x + lam[1] * w_y
-        fused_weights = _kernels.enabled() and type(self).normalise is FullSolver.normalise
+        own_rows = type(self).normalise is FullSolver.normalise
+        fused_weights = _kernels.enabled() and own_rows
         if fused_weights:
             W, ess = np.empty_like(logw), np.empty(n)
             _kernels.normalise_rows(logw, W, ess)
         else:
             W, ess = self.normalise(logw)
         diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()),
-                    ess_global=float(kish_ess(W) / (n * k)),
+                    # rows summing to 1: the global Kish fraction is the harmonic mean of the rows'
+                    # (and no BLAS dot over n k weights: its worker threads spin after the call and
+                    # took a third of the sampler's time on 2 cores)
+                    ess_global=float(n / np.sum(1.0 / ess) if own_rows else kish_ess(W) / (n * k)),
                     tail_log_weight_slope=_tail_slope(logw, t * G * (0.5 * dens.tail_slope / dens.scale)),
                     tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]),
                     tilt_reached=float(getattr(self, "tilt_reached", True)))
@@ -537,14 +541,15 @@ def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
     with a lighter one it grows (slope > 0) and the weights' variance is unbounded.
     """
     z, lw = z.ravel(), logw.ravel()
-    # the cut from every 8th value: a diagnostic needs no exact quantile of 10^7 numbers
-    cut = np.quantile(z[::8] if z.size > 80_000 else z, q)
+    # the cut from about 20 000 evenly strided values: a diagnostic needs no exact quantile of 10^7
+    cut = np.quantile(z[::max(1, z.size // 20_000)], q)
     sel = z >= cut
     if sel.sum() < 20:
         return float("nan")
     zz, ll = z[sel], lw[sel]
     zc = zz - zz.mean()
-    return float(np.dot(zc, ll - ll.mean()) / np.dot(zc, zc))
+    # einsum, not np.dot: no BLAS call per chunk (OpenBLAS's spinning threads cost the sampler a third)
+    return float(np.einsum("i,i->", zc, ll - ll.mean()) / np.einsum("i,i->", zc, zc))
 
 
 def _log_pdf_on_grid(old: DensityEstimate, new: DensityEstimate) -> np.ndarray:
