@@ -236,6 +236,31 @@ def test_a_registered_statistic_is_sampled(solution):
         STATS.pop("test_mean_t")
 
 
+def test_statistics_run_with_blas_on_one_thread(solution):
+    """A statistic that calls BLAS must not start OpenBLAS's spinning worker threads (they cost a
+    third of the throughput, README): during sampling every BLAS library reports one thread, on 1
+    and on 2 sampler threads, and the limit is lifted afterwards."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    seen = []
+
+    def to_ds(sums, n, law):
+        return {"blas_probe": sampling._var((), sums["x"][0], "probe")}
+
+    @register("test_blas_probe", "BLAS thread count probe", to_ds)
+    def _probe(b):
+        seen.extend(i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas")
+        return {"x": np.array([float(np.dot(b.W.ravel(), b.W.ravel()))])}
+
+    before = [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"]
+    try:
+        for threads in (1, 2):
+            sample(solution, 1200, 1, stats=["test_blas_probe"], chunk=400, threads=threads)
+    finally:
+        STATS.pop("test_blas_probe")
+    assert seen and set(seen) == {1}
+    assert [i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"] == before
+
+
 @pytest.mark.parametrize("kw, match", [
     (dict(n_grains=0), "number of grains must be >= 1"),
     (dict(n_grains=2.5), "number of grains must be an integer"),
