@@ -474,9 +474,9 @@ class FullSolver:
 
         ``tilt_form='semidefinite'`` (default): lambda = (max(-l, 0), max(l, 0)), only the load that
         must shrink is penalised, so the tilt never grows along any load (an indefinite tilt grows
-        along a pair of opposite contacts on the major axis, and the tail of P(F | theta) there then
-        falls by |lambda| <F> every iteration: no fixed point).  ``'antisymmetric'``:
-        lambda = (-l, l).
+        as e^{l F} on a grain whose two opposite contacts lie on the major axis; such a grain's force
+        tail is its contacts' tail, so the tail rate of P(F | theta) there can fall by up to l <F> an
+        iteration: no fixed point).  ``'antisymmetric'``: lambda = (-l, l).
         """
         from scipy.optimize import brentq
 

@@ -58,6 +58,21 @@ def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     assert np.all(ds.converged.values == 1)
 
 
+def test_proposal_invariance_study_flags_the_light_tail(tmp_path):
+    """The study's rows: the default against itself at L1 0, and the light-tailed proposal detected
+    (ProposalTailWarning, log w growing along the largest loads) rather than trusted."""
+    from studies import proposal_invariance
+
+    out = tmp_path / "pi.json"
+    assert proposal_invariance.main(["--grains", "2000", "--seeds", "2", "--out", str(out)]) == 0
+    got = json.loads(out.read_text())
+    assert {r["name"] for r in got["rows"]} == set(proposal_invariance.PROPOSALS)
+    assert all(r["L1_to_default_same_seed"] == 0 for r in got["rows"] if r["name"].endswith("(default)"))
+    assert len(got["seed_to_seed_L1_default"]) == 1 and got["seed_to_seed_L1_default"][0] > 0
+    light = got["light_tail"]
+    assert "ProposalTailWarning" in light["warnings"] and light["tail_log_weight_slope"] > 0
+
+
 def test_anisotropic_stress_study_runs(tmp_path):
     """The study writes its three parts; the semidefinite rows carry lambda_x = 0 (the form the
     solver uses), the antisymmetric row a nonzero lambda_x, and the trace one row per iteration."""
