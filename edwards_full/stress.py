@@ -75,7 +75,11 @@ def solve_tilt(moments, target: tuple[float, float], lam0: tuple[float, float] =
         while True:
             trial = np.clip(lam + a * step, -lim, lim)
             Dt, mt, ct = dual(trial)
-            if np.isfinite(Dt) and Dt <= D + 1e-4 * a * slope:
+            # Armijo on the dual; or, near the root where the decrease of D is below its round-off
+            # (a mean over 10^5-10^6 grains), a smaller gradient: without it, 250 000 grains took
+            # 99 dual evaluations (14 s) for one iteration's multipliers, halving the step in vain
+            if np.isfinite(Dt) and (Dt <= D + 1e-4 * a * slope
+                                    or np.linalg.norm(target - mt) < 0.5 * np.linalg.norm(grad)):
                 break
             a *= 0.5
             if a < 1e-10:  # at the bound, or round-off: the best this population allows

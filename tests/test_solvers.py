@@ -436,3 +436,30 @@ def test_coarse_burn_in_keeps_the_fixed_point():
     assert coarse.sample.weight.shape[1] == 16
     assert np.all(np.asarray(plain.result.history["candidates"]) == 16)
     assert l1(pf_histogram(coarse.sample), pf_histogram(plain.sample)) < 4 * floor(plain)
+
+
+def test_tilt_newton_is_not_stalled_by_round_off_in_the_dual():
+    """Multipliers of a synthetic ensemble (per-grain loads exponential with rates r_i + lambda, so
+    m(lambda) and the covariance are analytic) whose dual carries round-off of 1e-10 (as a mean over
+    10^5-10^6 grains does): Newton must reach the target in a few evaluations.  Armijo alone halves
+    its step down to 1e-10 near the root (the decrease it asks for is below the round-off) and spent
+    99 evaluations, 14 s, on one iteration's multipliers of the 250 000-grain MSTE."""
+    from edwards_full.stress import solve_tilt
+
+    rates = np.random.default_rng(3).uniform(1.5, 2.5, size=(1000, 2))
+    calls = []
+
+    def moments(lam):
+        calls.append(lam)
+        r = rates + lam
+        D = float(np.mean(-np.log(r).sum(axis=1)))  # log Z of Exp(r) per load
+        D += 1e-10 * np.sin(1e7 * (lam[0] + 2 * lam[1]))  # the round-off: irregular in lambda
+        mean = (1 / r).mean(axis=0)
+        cov = np.diag((1 / r ** 2).mean(axis=0))
+        return D, mean, cov
+
+    target = (0.6, 0.4)
+    lam, reached = solve_tilt(moments, target)
+    assert reached
+    assert np.allclose((1 / (rates + lam)).mean(axis=0), target, rtol=1e-8)
+    assert len(calls) < 15, len(calls)
