@@ -431,3 +431,119 @@ def hist2d(x, y, w, y_div, x_lo, x_hi, x_scale, nx, y_lo, y_hi, y_scale, ny, his
                     hist_out[blk, a * ny + b] += w[i, j]
                 else:
                     outside_out[blk] += w[i, j]
+
+
+@_jit
+def pair_sums(theta, s, t, W, c, d, F_norm, sep_scale, nb, f_hi, f_scale, nf, sums_out, hist_out,
+              outside_out):  # pragma: no cover - compiled
+    """The ``pair`` statistic of :mod:`edwards_full.sampling` in one pass per grain.
+
+    As its numpy path: forces F = t (c + s d) / 2, f = F / <F>; the separation of each of the
+    6 contact pairs folded to [0, pi] and binned (``sep_scale`` = nb / pi); per grain the
+    candidates' weights W / 6 summed into the pair moments, then the (separation, f_i, f_j)
+    histogram of every candidate pair with f in [0, f_hi] (``f_scale`` = nf / f_hi).
+    ``theta, c, d`` (n, 4); ``s, t, W`` (n, k); ``sums_out`` (NB, 4, nb): sum w, sum w f1,
+    sum w f1^2, sum w f1 f2; ``hist_out`` (NB, nb * nf * nf); ``outside_out`` (NB,); one row
+    per fixed grain block, so the sums do not depend on the thread count.
+    """
+    n, k = s.shape
+    NB = hist_out.shape[0]
+    two_pi = 2.0 * math.pi
+    for blk in prange(NB):
+        lo, hi = _block(n, NB, blk)
+        ib = np.empty(6, dtype=np.int64)
+        fv = np.empty(4)
+        fb = np.empty(4, dtype=np.int64)
+        okf = np.empty(4, dtype=np.bool_)
+        m1 = np.empty(4)
+        m2 = np.empty(4)
+        w12 = np.empty(6)
+        for i in range(lo, hi):
+            p = 0
+            for a in range(3):
+                for b in range(a + 1, 4):
+                    dd = abs(theta[i, a] - theta[i, b]) % two_pi
+                    sep = min(dd, two_pi - dd)
+                    q = int(math.floor(sep * sep_scale))
+                    ib[p] = min(max(q, 0), nb - 1)
+                    w12[p] = 0.0
+                    p += 1
+            w0 = 0.0
+            for cc in range(4):
+                m1[cc] = 0.0
+                m2[cc] = 0.0
+            for j in range(k):
+                w = W[i, j] / 6.0
+                w0 += w
+                for cc in range(4):
+                    f = (0.5 * t[i, j]) * (c[i, cc] + s[i, j] * d[i, cc]) / F_norm
+                    fv[cc] = f
+                    m1[cc] += w * f
+                    m2[cc] += w * f * f
+                    okf[cc] = f >= 0.0 and f <= f_hi
+                    q = int(math.floor(f * f_scale))
+                    fb[cc] = min(max(q, 0), nf - 1)
+                p = 0
+                for a in range(3):
+                    for b in range(a + 1, 4):
+                        w12[p] += w * fv[a] * fv[b]
+                        if okf[a] and okf[b]:
+                            hist_out[blk, (ib[p] * nf + fb[a]) * nf + fb[b]] += w
+                        else:
+                            outside_out[blk] += w
+                        p += 1
+            p = 0
+            for a in range(3):
+                for b in range(a + 1, 4):
+                    r = ib[p]
+                    sums_out[blk, 0, r] += w0
+                    sums_out[blk, 1, r] += 0.5 * (m1[a] + m1[b])
+                    sums_out[blk, 2, r] += 0.5 * (m2[a] + m2[b])
+                    sums_out[blk, 3, r] += w12[p]
+                    p += 1
+
+
+@_jit
+def upsilon_sums(s, t, W, c, d, rows, flat, n_x, inv_sdx, x_last, tail_slope, inv_scale, log_scale, t_norm,
+                 ns, s_scale, nt, t_scale, l_lo, l_hi, l_scale, nl, hist_out, slog_out,
+                 outside_out):  # pragma: no cover - compiled
+    """The ``upsilon`` statistic of :mod:`edwards_full.sampling` in one pass per grain.
+
+    log Upsilon = 0.5 sum_beta log P(F_beta | theta_beta) of each candidate (``_log_p`` as in
+    :func:`mixture_candidates`; ``rows`` (n, 4) are the grid rows times ``n_x``), binned in
+    (s on [-1, 1], t / t_norm on [0, 6]) cells with an underflow and an overflow bin of
+    log Upsilon on [l_lo, l_hi] per cell.  ``hist_out`` (NB, ns * nt * (nl + 2)),
+    ``slog_out`` (NB, ns * nt), ``outside_out`` (NB,): one row per fixed grain block.
+    """
+    n, k = s.shape
+    NB = hist_out.shape[0]
+    last = n_x - 1.000001
+    for blk in prange(NB):
+        lo, hi = _block(n, NB, blk)
+        for i in range(lo, hi):
+            for j in range(k):
+                sv = s[i, j]
+                tv = t[i, j] / t_norm
+                w = W[i, j]
+                if not (sv >= -1.0 and sv <= 1.0 and tv >= 0.0 and tv <= 6.0):
+                    outside_out[blk] += w
+                    continue
+                ht = 0.5 * t[i, j]
+                lp = 0.0
+                for cc in range(4):
+                    F = ht * (c[i, cc] + sv * d[i, cc])
+                    lp += _log_p(F, rows[i, cc], flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
+                logu = 0.5 * lp
+                a = min(max(int(math.floor((sv + 1.0) * s_scale)), 0), ns - 1)
+                b = min(max(int(math.floor(tv * t_scale)), 0), nt - 1)
+                if logu < l_lo:
+                    li = 0
+                elif logu == l_hi:
+                    li = nl
+                elif logu > l_hi:
+                    li = nl + 1
+                else:
+                    li = min(max(int(math.floor((logu - l_lo) * l_scale)) + 1, 0), nl + 1)
+                cell = a * nt + b
+                hist_out[blk, cell * (nl + 2) + li] += w
+                slog_out[blk, cell] += w * logu

@@ -236,6 +236,31 @@ def test_a_registered_statistic_is_sampled(solution):
         STATS.pop("test_mean_t")
 
 
+@pytest.mark.parametrize("name", ALL)
+def test_compiled_statistics_match_numpy(name, solution, monkeypatch):
+    """Each statistic's compiled pass gives its numpy path's sums: the same bins, the same weights,
+    summed in another order (per grain block), so equal to rounding: n k terms of at most the
+    largest sum, about 2 x 10^4 x 1e-16 relative; 1e-11 of the largest entry is the bound.  A bin
+    off by one moves a whole weight (>= 1e-6 of the largest entry here) and fails."""
+    from edwards_full import _kernels
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba not installed")
+    law = law_from_dataset(solution)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        grains, _ = draw_chunk(law, 3000, np.random.default_rng(chunk_seed(2, 0)))
+    got = {}
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        got[enabled] = STATS[name].accumulate(sampling.Block(law, grains, slice(0, grains.n)))
+    assert set(got[True]) == set(got[False])
+    for key, ref in got[False].items():
+        scale = max(float(np.max(np.abs(ref))), 1e-300)
+        assert got[True][key].shape == ref.shape, key
+        assert np.max(np.abs(got[True][key] - ref)) <= 1e-11 * scale, key
+
+
 def test_statistics_run_with_blas_on_one_thread(solution):
     """A statistic that calls BLAS must not start OpenBLAS's spinning worker threads (they cost a
     third of the throughput, README): during sampling every BLAS library reports one thread, on 1
