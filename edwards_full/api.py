@@ -171,6 +171,30 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
     return Solution(scene, config, int(seed), solver, result)
 
 
+#: ForceTailWarning above this share of the force on the top 0.1 % of contacts.  Measured (20 000
+#: grains, seed 2): 0.44 % for an exponential-tailed law (the paper's scene, full or msa-1), 1.6 % msa-1
+#: at <w_x>/<w_y> = 1.1, 1.1 % full at 1.5 on 1 + 0.9 cos 2 theta; runaways 5.1 %, 5.5 %, 8.7 % (msa-1
+#: at 1.25, 1.5, 2 on the paper's fabric, contact forces up to 100-180 <F>), 5.3 % msa-1 at 1.5 on 0.9.
+TAIL_SHARE_LIMIT = 0.03
+
+
+def force_tail_share(sample, q: float = 0.001, max_contacts: int = 2_000_000) -> float:
+    """Share of the total weighted force carried by the top ``q`` (by weight) of the contacts.
+
+    On a strided subset of at most ``max_contacts`` contacts' grains (a diagnostic: the pooled
+    sample of a full solve holds 10^8 contacts).
+    """
+    step = max(1, -(-sample.n * sample.k * 4 // max_contacts))
+    sub = sample if step == 1 else sample.subset(slice(0, sample.n, step))
+    F, _, w = sub.contacts()
+    order = np.argsort(F)[::-1]
+    F, w = F[order], w[order]
+    cw = np.cumsum(w)
+    top = cw <= q * cw[-1]
+    total = float(np.sum(w * F))
+    return float(np.sum(w[top] * F[top]) / total) if total > 0 else 0.0
+
+
 NOISE_FLOOR_LIMIT = 0.05  # L1 of P_f; above it the law is not resolved (about 1 500 grains on the paper's scene)
 
 
@@ -178,7 +202,7 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
     """Failure modes that a converged-looking run can hide: say so loudly, keep the result."""
     import warnings
 
-    from .fixedpoint import SmallPopulationWarning, StressTargetWarning
+    from .fixedpoint import ForceTailWarning, SmallPopulationWarning, StressTargetWarning
 
     s = result.pooled
     if s is None or result.status in ("failed",):
@@ -210,6 +234,14 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
         result.converged = False
         result.status = "stress-target-missed"
         result.message = msg
+    share = force_tail_share(s)
+    if share > TAIL_SHARE_LIMIT:
+        msg = (f"the top 0.1 % of contacts carry {share:.1%} of the force (an exponential tail carries about "
+               f"0.4 %, healthy solutions at most 1.6 %): the force tail has run away, so P_f may look converged "
+               f"while the tail is not (last lambda {result.history['lambda_x'][-1]:.3g}, "
+               f"{result.history['lambda_y'][-1]:.3g}; an indefinite tilt grows along opposite contacts)")
+        warnings.warn(ForceTailWarning(msg), stacklevel=3)
+        result.message = f"{result.message}; {msg}" if result.message else msg
     floor = result.history["noise_floor"][-1]
     if floor > NOISE_FLOOR_LIMIT:
         warnings.warn(SmallPopulationWarning(

@@ -40,7 +40,7 @@ from . import _kernels
 from .population import GrainSample
 
 __all__ = ["FixedPointDriver", "DriverResult", "NonConvergenceWarning", "SolverFailure", "StressTargetWarning",
-           "SmallPopulationWarning",
+           "ForceTailWarning", "SmallPopulationWarning",
            "residual_grid", "pf_histogram", "aitken_factor"]
 
 RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)"
@@ -52,6 +52,10 @@ class NonConvergenceWarning(RuntimeWarning):
 
 class StressTargetWarning(RuntimeWarning):
     """The converged loads miss the scene's target mean loads (the result is marked converged = 0)."""
+
+
+class ForceTailWarning(RuntimeWarning):
+    """A few contacts carry a large share of the force: the law's tail has run away."""
 
 
 class SmallPopulationWarning(RuntimeWarning):

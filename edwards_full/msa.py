@@ -127,7 +127,9 @@ class MSASolver:
         return w_x, w_y
 
     # -- one iteration -----------------------------------------------------------
-    def step(self, state: MSAState, rng: np.random.Generator) -> tuple[MSAState, GrainSample, dict]:
+    def step(self, state: MSAState, rng: np.random.Generator,
+             solve_lambda: bool = True) -> tuple[MSAState, GrainSample, dict]:
+        """One iteration; ``solve_lambda=False`` keeps ``state.lam`` (fresh grains of a converged law)."""
         cfg = self.config
         n = cfg.n_grains
         m = cfg.pool_factor * n
@@ -152,7 +154,8 @@ class MSASolver:
             hi = np.where(starved, np.minimum(lo + 1, m), hi)
             lo = np.where(starved, np.maximum(hi - 1, 0), lo)
             if self.control == "tilt":
-                lam = self._solve_lambda(lam, w_x, w_y, lo, hi)
+                if solve_lambda:
+                    lam = self._solve_lambda(lam, w_x, w_y, lo, hi)
                 logw = -(lam[0] * w_x + lam[1] * w_y)
                 cw = np.concatenate([[0.0], np.cumsum(np.exp(logw - logw.max()))])
                 u = cw[lo] + rng.random(n) * (cw[hi] - cw[lo])

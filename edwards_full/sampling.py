@@ -275,7 +275,7 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator,
                solve_lambda: bool = False) -> tuple[GrainSample, dict]:
     """Fresh grains of the law's ensemble: fabric, statics and one application of the solver's map.
 
-    The full solver's multipliers are the law's own (the converged fixed point: no further
+    The multipliers are the law's own (the converged fixed point: no further
     adaptation, and the stress the fresh grains carry is an out-of-sample check; on
     <w_x>/<w_y> = 1.5, data/anisotropic_stress.md: 1.5013 +- 0.0007 from 10^6 grains);
     ``solve_lambda=True`` solves them on each chunk's grains instead, as an iteration does.
@@ -300,8 +300,30 @@ def draw_chunk(law: Law, size: int, rng: np.random.Generator,
         state = MSAState(np.abs(F * np.cos(th)), np.abs(F * np.sin(th)), lam, None)
     _, grains, diag = (solver.step(state, rng, estimate=False, solve_lambda=solve_lambda)
                        if isinstance(state, FullState)
-                       else solver.step(state, rng))
+                       else solver.step(state, rng, solve_lambda=solve_lambda))
+    stress = law.scene.stress
+    if not stress.isotropic:
+        _check_fresh_ratio(grains, stress.w_x / stress.w_y)
     return grains, diag
+
+
+def _check_fresh_ratio(grains: GrainSample, target: float) -> None:
+    """Warn when fresh grains at the law's own multipliers miss the scene's <w_x>/<w_y>.
+
+    The tolerance is 5 chunk-to-chunk SDs of the relative ratio, 0.47 / sqrt(n) (0.0022 / 1.5 at
+    10^5 grains, data/anisotropic_stress.json), and at least 2 %.  A miss means the stored law does
+    not carry the solution: e.g. an MSTE solution whose contact forces run far beyond the density grid.
+    """
+    from .fixedpoint import StressTargetWarning
+
+    w = grains.weight
+    ratio = float(np.sum(w * grains.w_x) / np.sum(w * grains.w_y))
+    tol = max(0.02, 2.4 / math.sqrt(grains.n))
+    if not abs(ratio / target - 1) <= tol:
+        warnings.warn(StressTargetWarning(
+            f"fresh grains at the solution's own multipliers carry <w_x>/<w_y> = {ratio:.4f} against the "
+            f"scene's {target:.4f} (tolerance {tol:.1%}): the stored law P(F | theta) does not carry this "
+            "solution's stress, and its statistics do not describe it"), stacklevel=2)
 
 
 def compute_chunk(law: Law, index: int, size: int, seed: int, stats: Sequence[str],

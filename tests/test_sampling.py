@@ -11,6 +11,7 @@ import xarray as xr
 from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
 from edwards_full import sampling
 from edwards_full.cli import main
+from edwards_full.fixedpoint import StressTargetWarning
 from edwards_full.io import read
 from edwards_full.sampling import (STATS, SamplingError, add_partials, chunk_seed, compute_chunk,
                                    draw_chunk, law_from_dataset, register, sample)
@@ -92,6 +93,18 @@ def test_fresh_grains_keep_the_solution_lambda_and_its_stress():
     # 2 x 10^4; lambda from 3000 grains adds about 0.013 (the same SD scaled to 3000): 0.05 > 3.5 SD
     assert abs(ratio / 1.5 - 1) < 0.05
     assert ratio != pytest.approx(1.5, abs=1e-9)  # out of sample: not forced
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 1)))
+    assert not [w for w in caught if issubclass(w.category, StressTargetWarning)]
+    # the MSTE's 1.5 on the paper's fabric sits in x-axis forces far beyond its density grid (99.9 %
+    # quantile of F 20 against 1.5 for the law; README): its stored law carries ratio 1.05, and says so
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        msa = solve(Scene(stress=Stress(0.6, 0.4)), SolverConfig(method="msa-1", n_grains=3000, max_iter=30), seed=2)
+        law = law_from_dataset(msa.dataset)
+    with pytest.warns(StressTargetWarning, match="does not carry this solution"):
+        draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 0)))
 
 
 def test_mixture_proposal_is_fitted_once_by_a_fixed_pilot(solution):

@@ -15,8 +15,8 @@ import pytest
 
 from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
 from edwards_full.config import ConfigError
-from edwards_full.fixedpoint import (FixedPointDriver, NonConvergenceWarning, SolverFailure, pf_histogram,
-                                     residual_grid)
+from edwards_full.fixedpoint import (FixedPointDriver, ForceTailWarning, NonConvergenceWarning, SolverFailure,
+                                     pf_histogram, residual_grid)
 from edwards_full.full import FullSolver, ProposalTailWarning
 from edwards_full.msa import MSASolver, make_statics
 from edwards_full.population import jackknife_weights, normalise_log_weights
@@ -186,16 +186,22 @@ def test_k_one_is_refused():
 
 
 def test_tilt_reaches_an_anisotropic_stress():
-    """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5; the full solver at 1.1 and
-    1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta (its untilted ratio is
-    1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
+    """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5 (flagged by ForceTailWarning);
+    the full solver at 1.1 and 1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta
+    (its untilted ratio is 1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
     the load that must shrink carries a multiplier (an antisymmetric one has no fixed point)."""
     aniso = Fabric(kind="anisotropic", epsilon=0.9, quartered=False)
     cases = (("msa-1", 1.5, Fabric(), 10_000, 0.5), ("full", 1.1, Fabric(), 10_000, 0.5),
              ("full", 1 / 1.1, Fabric(), 5_000, 0.5), ("full", 1.5, aniso, 10_000, 0.25))
     for method, ratio, fabric, n, ess_min in cases:
         scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
-        sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40), seed=4)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40), seed=4)
+        tail = [w for w in caught if issubclass(w.category, ForceTailWarning)]
+        # the MSTE meets 1.5 on the paper's fabric through a runaway x-axis force tail (its multipliers
+        # are indefinite): flagged; the full solver's semidefinite tilt keeps a healthy tail
+        assert bool(tail) == (method == "msa-1"), (method, ratio, [str(w.message) for w in tail])
         s = sol.sample
         got = np.sum(s.weight * s.w_x) / np.sum(s.weight * s.w_y)
         assert got == pytest.approx(ratio, rel=0.01), (method, ratio)
