@@ -361,13 +361,13 @@ def test_cli_writes_a_file(solution_path, tmp_path, capsys):
 
 
 def test_cli_interrupt_writes_partial(solution_path, tmp_path, capsys, monkeypatch):
-    real, calls = sampling.compute_chunk, []
+    real = sampling.compute_chunk
 
-    def flaky(*a, **k):
-        calls.append(1)
-        if len(calls) == 3:
+    def flaky(law, index, *a, **k):
+        # chunk 2 by its index, not "the third call": on 2 threads the calls may start out of order
+        if index == 2:
             raise KeyboardInterrupt
-        return real(*a, **k)
+        return real(law, index, *a, **k)
 
     monkeypatch.setattr(sampling, "compute_chunk", flaky)
     out = tmp_path / "partial.nc"
