@@ -195,6 +195,12 @@ def _block(n, nb, blk):  # pragma: no cover - compiled
     return (n * blk) // nb, (n * (blk + 1)) // nb
 
 
+@_inline
+def _ubin(v, lo, scale, n):  # pragma: no cover - compiled
+    """Uniform-bin index floor((v - lo) scale) clipped to [0, n), as ``sampling._bin_index``."""
+    return min(max(int(math.floor((v - lo) * scale)), 0), n - 1)
+
+
 @_jit
 def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out):  # pragma: no cover
     """Weighted histogram of every candidate's four contact forces F = t (c + s d) / 2.
@@ -424,11 +430,7 @@ def hist2d(x, y, w, y_div, x_lo, x_hi, x_scale, nx, y_lo, y_hi, y_scale, ny, his
                 xv = x[i, j]
                 yv = y[i, j] / y_div
                 if xv >= x_lo and xv <= x_hi and yv >= y_lo and yv <= y_hi:
-                    a = int(math.floor((xv - x_lo) * x_scale))
-                    b = int(math.floor((yv - y_lo) * y_scale))
-                    a = min(max(a, 0), nx - 1)
-                    b = min(max(b, 0), ny - 1)
-                    hist_out[blk, a * ny + b] += w[i, j]
+                    hist_out[blk, _ubin(xv, x_lo, x_scale, nx) * ny + _ubin(yv, y_lo, y_scale, ny)] += w[i, j]
                 else:
                     outside_out[blk] += w[i, j]
 
@@ -464,8 +466,7 @@ def pair_sums(theta, s, t, W, c, d, F_norm, sep_scale, nb, f_hi, f_scale, nf, su
                 for b in range(a + 1, 4):
                     dd = abs(theta[i, a] - theta[i, b]) % two_pi
                     sep = min(dd, two_pi - dd)
-                    q = int(math.floor(sep * sep_scale))
-                    ib[p] = min(max(q, 0), nb - 1)
+                    ib[p] = _ubin(sep, 0.0, sep_scale, nb)
                     w12[p] = 0.0
                     p += 1
             w0 = 0.0
@@ -481,8 +482,7 @@ def pair_sums(theta, s, t, W, c, d, F_norm, sep_scale, nb, f_hi, f_scale, nf, su
                     m1[cc] += w * f
                     m2[cc] += w * f * f
                     okf[cc] = f >= 0.0 and f <= f_hi
-                    q = int(math.floor(f * f_scale))
-                    fb[cc] = min(max(q, 0), nf - 1)
+                    fb[cc] = _ubin(f, 0.0, f_scale, nf)
                 p = 0
                 for a in range(3):
                     for b in range(a + 1, 4):
@@ -534,8 +534,8 @@ def upsilon_sums(s, t, W, c, d, rows, flat, n_x, inv_sdx, x_last, tail_slope, in
                     F = ht * (c[i, cc] + sv * d[i, cc])
                     lp += _log_p(F, rows[i, cc], flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
                 logu = 0.5 * lp
-                a = min(max(int(math.floor((sv + 1.0) * s_scale)), 0), ns - 1)
-                b = min(max(int(math.floor(tv * t_scale)), 0), nt - 1)
+                a = _ubin(sv, -1.0, s_scale, ns)
+                b = _ubin(tv, 0.0, t_scale, nt)
                 if logu < l_lo:
                     li = 0
                 elif logu == l_hi:

@@ -348,10 +348,7 @@ class FullSolver:
                     tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]),
                     tilt_reached=float(getattr(self, "tilt_reached", True)))
         if cfg.weights == "jackknife":
-            if fused_weights:
-                _kernels.jackknife_rows(W)
-            else:
-                W = jackknife_weights(W)
+            W = _jackknifed(W, compiled=fused_weights)
             diag["negative_weight_fraction"] = float(np.mean(W < 0))
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
@@ -494,10 +491,7 @@ class FullSolver:
             lx, ly = lam_of(l)
             W, _ = normalise_log_weights(logw - (lx * w_x + ly * w_y))
             if jack:  # the ratio of the weights the contacts get (the 1/k bias moves it by ~1 % at ESS 0.3)
-                if _kernels.enabled():
-                    _kernels.jackknife_rows(W)  # in place: W is this call's own
-                else:
-                    W = jackknife_weights(W)
+                W = _jackknifed(W, compiled=_kernels.enabled())
             return -float(np.mean(np.sum(W * a, axis=1))) / scale
 
         l0 = (lam0[1] - lam0[0]) if semi else -lam0[0]
@@ -532,6 +526,14 @@ class FullSolver:
 
         lam, self.tilt_reached = solve_tilt(moments, tuple(self.target), tuple(lam0))
         return lam
+
+
+def _jackknifed(W: np.ndarray, compiled: bool) -> np.ndarray:
+    """Jackknife-corrected weights: in place by the kernel (``W`` must be the caller's own), else numpy's."""
+    if compiled:
+        _kernels.jackknife_rows(W)
+        return W
+    return jackknife_weights(W)
 
 
 def _tail_slope(logw: np.ndarray, z: np.ndarray, q: float = 0.99) -> float:
