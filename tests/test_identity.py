@@ -8,6 +8,13 @@ two runs.  A change meant to move these numbers regenerates the references and s
 
 The numbers are those of the compiled kernels (numba), which CI installs; the numpy path agrees with
 them to 1e-12 only (tests/test_kernels.py), so without numba this module is skipped.
+
+Bits are a property of the library stack too: numpy, scipy and numba releases change the rounding of
+logs and sums at 1e-15, which the least-squares fits amplify (measured: numpy 2.4.6 / numba 0.68.1
+against the stack before, log P_Ftheta 1.5e-15, fit values <= 5e-10, fit errors <= 7e-9, the Chicago
+covariance 4.6e-6, and the ill-conditioned Bessel fit 22 %, relative).  No tolerance covers that, so the
+references record their stack (``versions.json``) and on another stack this module is skipped, saying
+which; regenerate on the commit before a change to compare across a library upgrade.
 """
 from __future__ import annotations
 
@@ -23,6 +30,12 @@ pytestmark = pytest.mark.skipif(not _kernels.enabled(), reason="the references h
 
 #: wall-clock names, per file kind: variables or attributes holding seconds measured on the machine
 WALL_CLOCK = ("wall_time",)
+#: the references' stack against this run's: bits are compared only on the same one
+STACK_NOW, STACK_REF = ref.stack(), ref.stored_stack()
+if STACK_NOW != STACK_REF:
+    pytestmark = [pytestmark, pytest.mark.skip(
+        reason=f"references written on {STACK_REF}, this run has {STACK_NOW}: bit identity is a property "
+               "of the stack; run `python -m tests.reference.regenerate` on the old commit to compare")]
 
 
 def _strip(ds: xr.Dataset) -> xr.Dataset:

@@ -10,10 +10,17 @@ Writes, with fixed seeds and the compiled kernels on (the default when numba is 
 - ``sample.nc``: ``edwards-full sample full.nc --grains 20000 --seed 3 --chunk 5000 --stat pst
   --stat pair --stat upsilon``.
 
+- ``versions.json``: the versions of the libraries that made them (``stack()``). Bit identity holds only
+  on that stack: a newer numpy, scipy or numba moves the last bits of logs and sums (1e-15) and so of the
+  fits that amplify them; tests/test_identity.py then checks the structure exactly and the values to a
+  tolerance, and says so.
+
 Regenerate only for a change that is meant to move these numbers or names, and say so in the commit.
 """
 from __future__ import annotations
 
+import json
+import platform
 import sys
 import warnings
 from pathlib import Path
@@ -26,6 +33,31 @@ MAIN_GRAINS, MAIN_SEED = 20_000, 0
 CKPT_ITER = 5
 #: the sample file
 SAMPLE_GRAINS, SAMPLE_SEED, SAMPLE_CHUNK, SAMPLE_STATS = 20_000, 3, 5_000, ("pst", "pair", "upsilon")
+
+
+#: the libraries whose versions decide the last bits of the references
+STACK = ("numpy", "scipy", "numba", "llvmlite", "xarray", "netCDF4")
+
+
+def stack() -> dict[str, str]:
+    """Versions of Python and of the libraries in ``STACK`` (absent ones as ``"none"``)."""
+    from importlib import metadata
+
+    out = {"python": platform.python_version()}
+    for name in STACK:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "none"
+    return out
+
+
+def stored_stack(where: Path = HERE) -> dict[str, str]:
+    """The stack recorded beside the references (empty if none was recorded)."""
+    try:
+        return json.loads((where / "versions.json").read_text())
+    except FileNotFoundError:
+        return {}
 
 
 def make_main(method: str):
@@ -63,6 +95,7 @@ def main(out: Path = HERE) -> None:
     ds = make_sample(out / "full.nc")
     ds.attrs.pop("source_solution", None)  # a path: differs between checkouts
     write(ds, out / "sample.nc")
+    (out / "versions.json").write_text(json.dumps(stack(), indent=1) + "\n")
     print(f"wrote the references in {out}")
 
 
