@@ -1,6 +1,7 @@
 """The public entry point: :func:`solve` a scene with a method, get a :class:`Solution`."""
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -13,7 +14,7 @@ from .config import SolverConfig
 from .errors import ForceTailWarning, SmallPopulationWarning, SolverFailure, StressTargetWarning
 from .fixedpoint import DriverResult, FixedPointDriver
 from .io import read_checkpoint as load_checkpoint
-from .io import read_law, write_checkpoint
+from .io import check_checkpoint, open_checkpoint, read_law, write_checkpoint
 from .population import GrainSample
 from .scene import Scene, Symmetry
 from .solver import Solver, solver_class, solver_for
@@ -106,34 +107,60 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
         The iteration broke (NaN, degenerate weights); ``err.partial`` holds
         the history and the last state.
     """
+    from .config import check_seed
+    from .errors import CheckpointError, OutputError
+
     scene = Scene() if scene is None else scene
     config = SolverConfig() if config is None else config
-    if not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    try:
+        seed = check_seed(seed)
+    except ValueError as err:
+        raise ValueError(str(err)) from None
     ss_fabric, ss_run = np.random.SeedSequence(int(seed)).spawn(2)
     rng_fabric, rng = np.random.default_rng(ss_fabric), np.random.default_rng(ss_run)
     method = solver_class(config.method)
     method.check(scene, config)  # every rule of the method, before any work
+    method.check_resources(scene, config)  # and its memory, before allocating
     if checkpoint is not None:
         from .io import check_writable
 
-        check_writable(checkpoint)
+        check_writable(checkpoint, "checkpoint")
+    ck = None
+    if resume is not None:  # the checkpoint read and matched to this run before any grain is drawn
+        ck = open_checkpoint(resume)
+        check_checkpoint(ck, resume, scene, config, seed)
+        done = int(ck.sizes.get("iteration", 0))
+        driver_saved = "driver_state" in ck.attrs and json.loads(ck.attrs["driver_state"])
+        if done >= config.max_iter and not (driver_saved and driver_saved.get("converged_at") is not None):
+            raise CheckpointError(f"checkpoint {resume} already holds {done} iterations, max_iter is "
+                                  f"{config.max_iter}: give a larger max_iter (--max-iter) to go on")
     solver = method.build(scene, config, rng_fabric)
-    state, history = None, None
-    if resume is not None:
-        state, history, rng_state = load_checkpoint(resume, solver, scene, config, seed)
+    state, history, driver_state = None, None, None
+    if ck is not None:
+        state, history, rng_state, driver_state, solver_saved = load_checkpoint(resume, solver, scene, config,
+                                                                               seed, ds=ck)
         rng.bit_generator.state = rng_state
+        solver.restore_solver_state(solver_saved)
     elif isinstance(start, xr.Dataset):
         state = solver.initial_state(read_law(start), rng)
     start_law = config.start if start is None or isinstance(start, xr.Dataset) else start
+    failed_checkpoint: list[str] = []
 
-    def ckpt(it, st, hist):
-        write_checkpoint(checkpoint, solver, scene, config, seed, st, hist, rng)
+    def ckpt(it, st, hist, driver=None):
+        if failed_checkpoint:
+            return
+        try:
+            write_checkpoint(checkpoint, solver, scene, config, seed, st, hist, rng, driver)
+        except OutputError as err:  # the solve goes on: losing the checkpoint must not lose the run
+            failed_checkpoint.append(str(err))
+            import warnings
+
+            warnings.warn(f"checkpointing stopped: {err}", RuntimeWarning, stacklevel=2)
 
     driver = FixedPointDriver(solver, config, progress=progress, checkpoint=ckpt if checkpoint is not None else None,
                               checkpoint_every=checkpoint_every)
     try:
-        result = driver.run(start_law, rng, state=state, history=history)
+        result = driver.run(start_law, rng, state=state, history=history, resume=driver_state)
     except SolverFailure as err:  # keep what was computed: the caller may still write it
         err.solution = Solution(scene, config, int(seed), solver, err.partial) if err.partial else None
         raise

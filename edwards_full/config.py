@@ -22,7 +22,27 @@ def __getattr__(name: str):
         return getattr(importlib.import_module(f"{__package__}.{module}"), attr)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-__all__ = ["SolverConfig", "GridSpec", "ConfigError", "METHODS", "START_LAWS", "PROPOSALS", "CONSTRAINTS", "Constraint"]
+__all__ = ["SolverConfig", "GridSpec", "ConfigError", "METHODS", "START_LAWS", "PROPOSALS", "CONSTRAINTS", "Constraint",
+           "check_seed", "MAX_SEED", "MAX_BANDWIDTH_FACTOR"]
+
+#: the largest root seed: files store it as a signed 64-bit integer attribute (NetCDF has no larger
+#: integer type), so a larger one is refused before any work rather than lost after it
+MAX_SEED = 2 ** 63 - 1
+
+#: the largest bandwidth factor: 100 times the Kish-Scott bandwidth already smooths any law on the grid
+#: flat, and the smoothing's cost grows with the kernel's width
+MAX_BANDWIDTH_FACTOR = 100.0
+
+
+def check_seed(seed, name: str = "seed") -> int:
+    """``seed`` as an int in [0, :data:`MAX_SEED`], or :class:`ConfigError` naming ``name``."""
+    import numpy as np
+
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
+        raise ConfigError(f"{name} must be an integer, got {seed!r}")
+    if not 0 <= int(seed) <= MAX_SEED:
+        raise ConfigError(f"{name} must lie in [0, 2^63 - 1] (files store it as a 64-bit integer), got {seed}")
+    return int(seed)
 
 
 
@@ -121,7 +141,8 @@ CONSTRAINTS: tuple[Constraint, ...] = (
          lambda c: f"unknown tilt form {c.tilt_form!r}; choose semidefinite or antisymmetric"),
     rule(lambda c: c.model == "auto" or c.model in SYMMETRY_LEVELS,
          lambda c: f"unknown model {c.model!r}; choose auto or one of {', '.join(SYMMETRY_LEVELS)}"),
-    rule(lambda c: c.bandwidth_factor > 0, lambda c: f"bandwidth factor must be positive, got {c.bandwidth_factor}"),
+    rule(lambda c: 0 < c.bandwidth_factor <= MAX_BANDWIDTH_FACTOR,
+         lambda c: f"bandwidth factor must lie in (0, {MAX_BANDWIDTH_FACTOR:g}], got {c.bandwidth_factor}"),
     rule(lambda c: c.density_path in ("binned", "exact"), lambda c: f"unknown density path {c.density_path!r}"),
     rule(lambda c: 0 < c.damping <= 1, lambda c: f"damping must lie in (0, 1], got {c.damping}"),
     rule(lambda c: c.burn_in_k == 0 or c.burn_in_k >= 2,

@@ -13,6 +13,7 @@ from __future__ import annotations
 __all__ = [
     # bad input
     "SceneError", "ConfigError", "NotASolutionError", "SamplingError", "DaskUnavailableError", "UsageError",
+    "CheckpointError", "ResourceError", "OutputError",
     # the numerics
     "SolverFailure", "StressControlError",
     # diagnostics of a result that was kept
@@ -43,12 +44,24 @@ class DaskUnavailableError(SamplingError):
     """``workers`` / ``scheduler`` was given but dask.distributed is not installed."""
 
 
+class CheckpointError(ValueError):
+    """A checkpoint cannot be resumed from: missing, not a checkpoint, damaged, or of another run."""
+
+
+class ResourceError(ConfigError):
+    """A solve or sample needs more memory than this machine has (refused before allocating)."""
+
+
+class OutputError(OSError):
+    """An output could not be written (a full disk, a file-size limit); nothing was replaced."""
+
+
 class UsageError(Exception):
     """A bad command-line argument: reported in one line, exit status 2."""
 
 
 #: the errors a bad input raises: the command line reports them in one line with exit status 2
-INPUT_ERRORS = (SceneError, ConfigError, NotASolutionError, SamplingError)
+INPUT_ERRORS = (SceneError, ConfigError, NotASolutionError, SamplingError, CheckpointError)
 
 
 # -- the numerics -------------------------------------------------------------------------------

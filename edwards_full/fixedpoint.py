@@ -141,7 +141,7 @@ class FixedPointDriver:
     progress : callable, optional
         ``progress(iteration, history)`` after every iteration (the CLI's display).
     checkpoint : callable, optional
-        ``checkpoint(iteration, state, history)``; called every ``checkpoint_every``
+        ``checkpoint(iteration, state, history, driver)``; called every ``checkpoint_every``
         iterations so a long run can resume.
     """
 
@@ -150,7 +150,15 @@ class FixedPointDriver:
         self.solver, self.config = solver, config
         self.progress, self.checkpoint, self.checkpoint_every = progress, checkpoint, checkpoint_every
 
-    def run(self, start, rng: np.random.Generator, state=None, history: dict | None = None) -> DriverResult:
+    def run(self, start, rng: np.random.Generator, state=None, history: dict | None = None,
+            resume: dict | None = None) -> DriverResult:
+        """Iterate from ``start`` (or ``state``) to the fixed point.
+
+        ``history`` and ``resume`` (the driver's own state, as passed to the checkpoint callback) continue
+        a checkpointed run: the iterations are counted from the run's start (``max_iter`` and ``min_iter``
+        are the whole run's), the residuals compare with the laws before the checkpoint, and the
+        convergence streak and burn-in phase carry on, so a resumed run is the uninterrupted one.
+        """
         cfg = self.config
         edges = residual_grid()
         hist: dict[str, list] = history if history is not None else {}
@@ -171,18 +179,24 @@ class FixedPointDriver:
         samples: list[GrainSample] = []
         sample = None
         streak, converged_at, status, message = 0, None, "not-converged", ""
+        if resume is not None:
+            laws = [np.asarray(p, float) for p in resume.get("laws", [])]
+            streak, converged_at = int(resume.get("streak", 0)), resume.get("converged_at")
+            coarse = bool(resume.get("coarse", coarse))
         it0 = len(hist["residual"])
         try:
-            for it in range(it0, it0 + cfg.max_iter + cfg.n_avg):
+            for it in range(it0, cfg.max_iter + cfg.n_avg):
                 previous = state
                 k_now = coarse_k if coarse else cfg.k
                 self.solver.set_candidates(k_now)
                 state, sample, diag = self.solver.step(state, rng)
                 pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
                 floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
+                first = not laws  # no earlier law to compare with (the run's first iteration)
                 r1 = _l1(pf, laws[-1], edges) if laws else float("nan")
                 rlag = _l1(pf, laws[-cfg.lag], edges) if len(laws) >= cfg.lag else float("nan")
                 laws.append(pf)
+                del laws[:-cfg.lag]  # the residuals look back at most lag iterations
                 jump = 0.0
                 if converged_at is None and cfg.accelerate and self.solver.supports_extrapolation:
                     # a residual across the end of the coarse burn-in holds the change of k: not clean
@@ -197,32 +211,37 @@ class FixedPointDriver:
                 for k, v in row.items():
                     hist.setdefault(k, [np.nan] * n_before).append(v)
                 bad = [k for k in ("residual", "noise_floor", "mean_w_x", "mean_w_y") if not np.isfinite(row[k])
-                       and not (k == "residual" and not laws[:-1])]
+                       and not (k == "residual" and first)]
                 if bad or not np.all(np.isfinite(pf)):
                     raise FloatingPointError(f"non-finite {', '.join(bad) or 'P_f'} at iteration {it}")
                 if jump > 0:  # burn-in only: the convergence test below sees plain iterations again
                     state = self.solver.extrapolate(previous, state, jump)
                 if self.progress is not None:
                     self.progress(it, hist)
-                if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0:
-                    self.checkpoint(it, state, hist)
                 if coarse and ((np.isfinite(rlag) and r1 <= COARSE_SWITCH[0] * floor
-                                and rlag <= COARSE_SWITCH[1] * floor) or it - it0 + 1 >= cfg.max_iter // 2):
+                                and rlag <= COARSE_SWITCH[1] * floor) or it + 1 >= cfg.max_iter // 2):
                     coarse = False  # from the next iteration on: config.k
+                stop = False
                 if converged_at is None:
-                    ok = (it - it0 + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
+                    ok = (it + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
                           # r1 and rlag compare iterations at config.k only
                           and hist["candidates"].count(float(cfg.k)) > cfg.lag
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
                     if streak >= cfg.n_stable:
                         converged_at = it
-                    elif it - it0 + 1 >= cfg.max_iter:
-                        break
+                    elif it + 1 >= cfg.max_iter:
+                        stop = True
                 else:
                     samples.append(sample)
-                    if len(samples) >= cfg.n_avg:
-                        break
+                    stop = len(samples) >= cfg.n_avg
+                # a checkpoint holds everything the next iteration needs (not the pooled grains: none
+                # is written while pooling), so that a run resumed from it is this one
+                if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0 and not samples:
+                    self.checkpoint(it, state, hist, dict(laws=laws, streak=streak, converged_at=converged_at,
+                                                          coarse=coarse))
+                if stop:
+                    break
         except KeyboardInterrupt:
             status, message = "interrupted", "interrupted by the user; the result holds the iterations so far"
         except (FloatingPointError, ValueError, np.linalg.LinAlgError, RuntimeError) as err:

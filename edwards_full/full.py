@@ -131,6 +131,13 @@ class FullSolver(Solver):
     supports_extrapolation = True
     state_type = FullState
 
+    @classmethod
+    def grain_bytes(cls, config: SolverConfig) -> float:
+        """Per grain: s, t and the weight of k candidates (24 k bytes) for every iteration held (the current
+        one, the n_avg pooled and their concatenation) and the contacts' forces, angles and weights
+        (96 k) when the file is built; measured: 12 kB per grain at k = 32 (20 000 against 5 000 grains)."""
+        return 24.0 * config.k * (2 * config.n_avg + 2) + 96.0 * config.k + 400.0
+
     #: exponent of P in the structure factor: the square root of Eq. (transport)
     upsilon_power = 0.5
     #: force bandwidth (units of <F>) above which the estimate is flagged as oversmoothed

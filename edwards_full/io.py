@@ -19,13 +19,14 @@ import numpy as np
 import xarray as xr
 
 from .density import DensityEstimate
-from .errors import NotASolutionError
+from .errors import CheckpointError, NotASolutionError, OutputError
 from .scene import Scene, Symmetry
 from .schema import required_attrs, required_variables, variable
 from .solver import METHODS, SolutionLaw
 
 __all__ = ["write", "read", "density_from_dataset", "NotASolutionError",
-           "REQUIRED_VARS", "REQUIRED_ATTRS", "check_writable", "density_variables", "density_to_checkpoint",
+           "REQUIRED_VARS", "REQUIRED_ATTRS", "check_writable", "check_directory", "check_outputs",
+           "open_checkpoint", "check_checkpoint", "CheckpointError", "OutputError", "density_variables", "density_to_checkpoint",
            "density_from_checkpoint", "read_law", "write_checkpoint", "read_checkpoint"]
 
 #: the names other tools rely on (edwards_full.schema marks them required)
@@ -41,27 +42,134 @@ def __getattr__(name: str):
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-def check_writable(path: str | os.PathLike) -> Path:
-    """Fail early, naming the problem, if ``path`` cannot be written."""
+def check_writable(path: str | os.PathLike, what: str = "output") -> Path:
+    """Fail early, naming the problem, if ``path`` cannot be written (:class:`OSError`, one line)."""
     p = Path(path)
     parent = p.parent if str(p.parent) else Path(".")
     if p.exists() and p.is_dir():
-        raise OSError(f"output path {p} is a directory")
+        raise OSError(f"{what} path {p} is a directory")
     if not parent.exists():
-        raise OSError(f"output directory {parent} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise OSError(f"output directory {parent} is not writable")
+        above = next((a for a in parent.parents if a.exists()), None)
+        if above is not None and not above.is_dir():
+            raise OSError(f"{what} directory {parent} cannot exist: {above} is a file")
+        raise OSError(f"{what} directory {parent} does not exist")
+    if not parent.is_dir():
+        raise OSError(f"{what} directory {parent} is not a directory (it is a file)")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OSError(f"{what} directory {parent} is not writable")
     if p.exists() and not os.access(p, os.W_OK):
-        raise OSError(f"output file {p} is not writable")
+        raise OSError(f"{what} file {p} is not writable")
     return p
 
 
+def check_directory(path: str | os.PathLike, what: str = "figures") -> Path:
+    """Fail early if ``path`` cannot be (created and) written as a directory; creates nothing."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise OSError(f"{what} directory {p} is a file")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise OSError(f"{what} directory {p} is not writable")
+        return p
+    above = next((a for a in p.parents if a.exists()), Path("."))
+    if not above.is_dir():
+        raise OSError(f"{what} directory {p} cannot be created: {above} is a file")
+    if not os.access(above, os.W_OK | os.X_OK):
+        raise OSError(f"{what} directory {p} cannot be created: {above} is not writable")
+    return p
+
+
+def _same(a: Path, b: Path) -> bool:
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_outputs(outputs: dict, inputs: dict | None = None, directories: dict | None = None) -> dict[str, Path]:
+    """Every output of a command checked before any work (:class:`OSError`, one line).
+
+    Parameters
+    ----------
+    outputs : dict
+        Flag -> file path (None: not given).  Each must be writable (:func:`check_writable`).
+    inputs : dict, optional
+        Flag -> a path the command reads.  No output may be one of them (resolved paths, hard links):
+        writing would destroy the input.
+    directories : dict, optional
+        Flag -> an output directory (figures): creatable and writable (:func:`check_directory`);
+        no file output may lie where a directory goes, nor be one of the inputs.
+
+    Returns
+    -------
+    dict
+        Flag -> Path of the outputs given.
+    """
+    outs = {k: Path(v) for k, v in outputs.items() if v is not None}
+    ins = {k: Path(v) for k, v in (inputs or {}).items() if v is not None}
+    dirs = {k: Path(v) for k, v in (directories or {}).items() if v is not None}
+    for flag, p in outs.items():
+        check_writable(p, flag)
+    for flag, p in dirs.items():
+        check_directory(p, flag)
+    names = list(outs.items()) + list(dirs.items())
+    for i, (fa, a) in enumerate(names):
+        for fi, b in ins.items():
+            if _same(a, b):
+                raise OSError(f"{fa} {a} is the input {fi} {b}: writing it would destroy the input; "
+                              "choose another path")
+        for fb, b in names[i + 1:]:
+            if _same(a, b):
+                raise OSError(f"{fa} {a} and {fb} {b} are the same path: one would overwrite the other")
+    return outs
+
+
+#: errno values of a full disk, a file-size limit and an exceeded quota
+_FULL = {28: "no space left on the device", 27: "the file-size limit was reached", 122: "the disk quota is exceeded"}
+
+
+def _write_failure(p: Path, tmp: Path, err: BaseException) -> str:
+    import errno as _errno
+    import shutil
+
+    code = getattr(err, "errno", None)
+    why = _FULL.get(code) if code is not None else None
+    try:
+        free = shutil.disk_usage(p.parent if str(p.parent) else ".").free
+        space = f"{free / 1e6:.1f} MB free there"
+    except OSError:
+        space = "free space unknown"
+    if why is None:
+        text = str(err)
+        if "HDF error" in text or isinstance(err, RuntimeError) or code in (_errno.EIO,):
+            why = "the disk is full or a file-size limit was reached (NetCDF: " + text.strip() + ")"
+        else:
+            why = f"{type(err).__name__}: {text}"
+    kept = f"{p} keeps its previous contents" if p.exists() else f"{p} was not created"
+    return f"could not write {p}: {why} ({space}); nothing was replaced: {kept}"
+
+
 def write(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write atomically (temporary file, then rename): a crash never leaves half a file."""
+    """Write atomically (a temporary ``.part`` beside it, then rename): a crash never leaves half a file.
+
+    A failed write (a full disk, a file-size limit, an interrupt) removes the ``.part`` and leaves
+    ``path`` as it was; :class:`~edwards_full.errors.OutputError` says why and where.
+    """
     p = check_writable(path)
     tmp = p.with_name(p.name + ".part")
-    ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
-    os.replace(tmp, p)
+    try:
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        os.replace(tmp, p)
+    except BaseException as err:
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        if isinstance(err, (OSError, RuntimeError)) and not isinstance(err, OutputError):
+            raise OutputError(_write_failure(p, tmp, err)) from None
+        raise
     return p
 
 
@@ -147,38 +255,103 @@ def read_law(ds: xr.Dataset) -> SolutionLaw:
 
 # -- codec: checkpoints -------------------------------------------------------------------------------
 def write_checkpoint(path, solver, scene: Scene, config, seed: int, state, history: dict,
-                     rng: np.random.Generator) -> Path:
-    """A resumable checkpoint: the history, the generator's state and the solver's state (its codec)."""
+                     rng: np.random.Generator, driver: dict | None = None) -> Path:
+    """A resumable checkpoint: the history, the generator's state, the solver's state (its codec) and the
+    driver's (the last laws P_f the residuals compare with, the convergence streak, the burn-in phase:
+    :meth:`edwards_full.fixedpoint.FixedPointDriver.run`), so that a resumed run is the uninterrupted one."""
     n_it = len(history["residual"])
     data = {k: ("iteration", np.asarray(v, float)) for k, v in history.items() if len(v) == n_it}
     attrs = {"edwards_full_checkpoint": 1, "scene": scene.to_json(), "config": config.to_json(),
              "seed": int(seed), "method": config.method, "rng_state": json.dumps(rng.bit_generator.state),
              "lam": json.dumps(np.asarray(state.lam).tolist())}
+    if driver is not None:
+        laws = driver.get("laws", [])
+        if laws:
+            data["driver_laws"] = (("law", "residual_bin"), np.asarray(laws, float))
+        attrs["driver_state"] = json.dumps({k: v for k, v in driver.items() if k != "laws"})
+    attrs["solver_state"] = json.dumps(solver.solver_state())
     state_data, state_attrs = state.to_checkpoint()
     data.update(state_data)
     attrs.update(state_attrs)
     return write(xr.Dataset(data, attrs=attrs), path)
 
 
-def read_checkpoint(path, solver, scene: Scene, config, seed: int):
-    """``(state, history, rng_state)`` of a checkpoint; refuses one written for another scene, config or seed."""
-    from .config import SolverConfig
-
+def open_checkpoint(path) -> xr.Dataset:
+    """A checkpoint's contents, refusing (:class:`CheckpointError`, naming why) a file that is none."""
     p = Path(path)
     if not p.exists():
-        raise FileNotFoundError(f"checkpoint {p} does not exist")
-    with xr.open_dataset(p, engine="netcdf4") as ds:
-        ds.load()
+        raise CheckpointError(f"checkpoint {p} does not exist")
+    if p.is_dir():
+        raise CheckpointError(f"checkpoint {p} is a directory")
+    try:
+        with xr.open_dataset(p, engine="netcdf4") as ds:
+            ds.load()
+    except Exception as err:  # netCDF4 raises OSError, xarray ValueError, ... (truncated, not NetCDF)
+        raise CheckpointError(f"checkpoint {p} is not a readable NetCDF file (truncated or damaged?): "
+                              f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}") from None
     a = ds.attrs
     if not a.get("edwards_full_checkpoint"):
-        raise ValueError(f"{p} is not an edwards_full checkpoint")
+        what = "a solution file" if "method" in a and "P_f" in ds else "not an edwards_full checkpoint"
+        raise CheckpointError(f"{p} is {what}, not a checkpoint (write one with --checkpoint)")
+    missing = [k for k in ("scene", "config", "seed", "rng_state", "lam") if k not in a]
+    if missing or "residual" not in ds:
+        raise CheckpointError(f"checkpoint {p} is damaged: missing {', '.join(missing or ['residual'])}")
+    try:
+        state = json.loads(a["rng_state"])
+        bg = getattr(np.random, state["bit_generator"])()
+        bg.state = state
+        json.loads(a["lam"])
+        json.loads(a.get("driver_state", "{}"))
+        json.loads(a.get("solver_state", "{}"))
+    except (ValueError, TypeError, KeyError, AttributeError) as err:
+        raise CheckpointError(f"checkpoint {p} has a corrupt generator or solver state ({type(err).__name__}: "
+                              f"{err})") from None
+    return ds
 
-    def physics(cfg_json: str) -> str:  # how long to run may change on resume; nothing else may
-        return SolverConfig.from_json(cfg_json).replace(max_iter=1, min_iter=1).to_json()
 
-    if a["scene"] != scene.to_json() or physics(a["config"]) != physics(config.to_json()) \
-            or int(a["seed"]) != int(seed):
-        raise ValueError(f"checkpoint {p} was written for another scene, config or seed")
+def check_checkpoint(ds: xr.Dataset, path, scene: Scene, config, seed: int) -> None:
+    """Refuse (:class:`CheckpointError`) a checkpoint written for another scene, method, config or seed,
+    naming what differs.  How long to run (``max_iter``, ``min_iter``) may change on resume; nothing else."""
+    from .config import SolverConfig
+
+    a = ds.attrs
+    try:
+        theirs = SolverConfig.from_json(a["config"])
+        their_scene = Scene.from_json(a["scene"])
+        their_seed = int(a["seed"])
+    except (ValueError, TypeError) as err:
+        raise CheckpointError(f"checkpoint {path} is damaged: {err}") from None
+    diff = []
+    if their_seed != int(seed):
+        diff.append(f"seed {their_seed}, not {seed}")
+    if theirs.method != config.method:
+        diff.append(f"method {theirs.method}, not {config.method}")
+    if their_scene != scene:
+        mine, other = scene.to_dict(), their_scene.to_dict()
+        fields = [f"{k} {json.dumps(other[k])}" for k in mine if mine[k] != other[k]]
+        diff.append("another scene (" + "; ".join(fields) + ")")
+    a_cfg = theirs.replace(max_iter=1, min_iter=1, method=config.method)
+    b_cfg = config.replace(max_iter=1, min_iter=1)
+    if a_cfg != b_cfg:
+        da, db = json.loads(a_cfg.to_json()), json.loads(b_cfg.to_json())
+        diff.append("another config (" + ", ".join(f"{k} {da[k]!r}, not {db[k]!r}" for k in da if da[k] != db.get(k))
+                    + ")")
+    if diff:
+        raise CheckpointError(f"checkpoint {path} was written for {'; '.join(diff)}: resume with the run's "
+                              "own settings, or start afresh")
+
+
+def read_checkpoint(path, solver, scene: Scene, config, seed: int, ds: xr.Dataset | None = None):
+    """``(state, history, rng_state, driver, solver_state)`` of a checkpoint; refuses one of another run."""
+    ds = open_checkpoint(path) if ds is None else ds
+    check_checkpoint(ds, path, scene, config, seed)
+    a = ds.attrs
     history = {k: [float(x) for x in ds[k].values] for k in ds.data_vars if ds[k].dims == ("iteration",)}
-    state = solver.state_from_checkpoint(ds, np.asarray(json.loads(a["lam"]), float))
-    return state, history, json.loads(a["rng_state"])
+    try:
+        state = solver.state_from_checkpoint(ds, np.asarray(json.loads(a["lam"]), float))
+    except (KeyError, ValueError, TypeError) as err:
+        raise CheckpointError(f"checkpoint {path} lacks the solver's state ({type(err).__name__}: {err})") from None
+    driver = json.loads(a["driver_state"]) if "driver_state" in a else None
+    if driver is not None:
+        driver["laws"] = [np.asarray(r, float) for r in ds["driver_laws"].values] if "driver_laws" in ds else []
+    return state, history, json.loads(a["rng_state"]), driver, json.loads(a.get("solver_state", "{}"))

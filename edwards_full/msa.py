@@ -119,6 +119,13 @@ class MSASolver(Solver):
             self._target_theta = angle_density(scene.fabric, centers)
             self._target_theta /= self._target_theta.mean()
 
+    def solver_state(self) -> dict:
+        """The measured acceptance of the paper protocol's draws (it sizes the next batch of draws)."""
+        return {"acceptance": float(self._acceptance)}
+
+    def restore_solver_state(self, saved: dict) -> None:
+        self._acceptance = float(saved.get("acceptance", self._acceptance))
+
     # -- state -------------------------------------------------------------
     def initial_state(self, start: "str | GrainSample | StoredLaw", rng: np.random.Generator) -> MSAState:
         """Start from a named force law (independent contacts), a previous population, or a stored

@@ -158,6 +158,38 @@ class Solver(ABC):
         for rule in cls.rules:
             rule.check(scene, config)
 
+    #: bytes per grain of the population beside the grains' statics (an MSTE grain: its contacts and the
+    #: pool of attempted loads; the full solver's depends on k, :meth:`memory_estimate`)
+    bytes_per_grain: ClassVar[float] = 2048.0
+
+    @classmethod
+    def memory_estimate(cls, scene: Scene, config: "SolverConfig") -> float:
+        """Bytes a solve of ``config.n_grains`` grains needs at its peak (an estimate, before allocating).
+
+        The fabric's draws (oversampled by the quartered exclusion's acceptance, about 1 / 0.23, four
+        angles, the batch and its kept copy) and the grains' statics (theta, c, d, the interval: 112
+        bytes), for the bank of the paper protocol too, plus :attr:`bytes_per_grain` per grain.
+        """
+        from .resources import BASE_MEMORY
+
+        n = float(config.n_grains)
+        bank = n * (config.bank_factor if scene.protocol == "paper" else 1)
+        return BASE_MEMORY + bank * (4.4 * 32 * 2 + 112) + n * cls.grain_bytes(config)
+
+    @classmethod
+    def grain_bytes(cls, config: "SolverConfig") -> float:
+        """Bytes per grain beyond its statics (default :attr:`bytes_per_grain`)."""
+        return cls.bytes_per_grain
+
+    @classmethod
+    def check_resources(cls, scene: Scene, config: "SolverConfig") -> None:
+        """Refuse a solve that cannot fit in this machine's memory (ResourceError, one line)."""
+        from .resources import check_memory
+
+        check_memory(cls.memory_estimate(scene, config), f"a {config.method} solve of {config.n_grains:,d} grains"
+                     + (f" with k = {config.k}" if cls.candidate_loads else ""),
+                     "use fewer grains" + (" or candidates" if cls.candidate_loads else ""))
+
     @classmethod
     def draw_grains(cls, scene: Scene, config: "SolverConfig", rng: np.random.Generator) -> GrainStatics:
         """The grains of a solve (:func:`make_statics`)."""
@@ -220,6 +252,14 @@ class Solver(ABC):
         """Method-specific global attributes of the solution file (restart and sampler state)."""
         return {}
 
+    def solver_state(self) -> dict[str, Any]:
+        """What the solver itself carries from one step to the next beyond the state (JSON-able; a
+        checkpoint keeps it so a resumed run is the uninterrupted one); default: nothing."""
+        return {}
+
+    def restore_solver_state(self, saved: dict[str, Any]) -> None:
+        """Take back what :meth:`solver_state` returned."""
+
     def state_from_checkpoint(self, ds, lam: np.ndarray):
         """The state a checkpoint holds (the state class's codec)."""
         return self.state_type.from_checkpoint(ds, lam)
@@ -277,8 +317,11 @@ def solver_class(method: str) -> "type[Solver]":
 
 
 def check_method(scene: Scene, config: "SolverConfig") -> None:
-    """Every rule of ``config.method`` on this scene and config (SceneError / ConfigError, one line)."""
-    solver_class(config.method).check(scene, config)
+    """Every rule of ``config.method`` on this scene and config, and its memory (SceneError / ConfigError /
+    ResourceError, one line)."""
+    cls = solver_class(config.method)
+    cls.check(scene, config)
+    cls.check_resources(scene, config)
 
 
 def solver_for(scene: Scene, config: "SolverConfig", rng_fabric: np.random.Generator) -> Solver:
