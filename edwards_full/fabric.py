@@ -29,7 +29,8 @@ from .errors import SceneError
 if TYPE_CHECKING:  # pragma: no cover
     from .scene import Fabric
 
-__all__ = ["sample_fabric", "steric_ok", "angle_density", "FabricKind", "FABRIC_KINDS"]
+__all__ = ["sample_fabric", "steric_ok", "angle_density", "FabricKind", "FABRIC_KINDS", "positively_spanning",
+           "MIN_ACCEPTANCE"]
 
 TWO_PI = 2.0 * np.pi
 
@@ -79,12 +80,29 @@ def _quartered_batch(m: int, fabric: "Fabric", rng: np.random.Generator) -> np.n
 def _circle_batch(m: int, fabric: "Fabric", rng: np.random.Generator) -> np.ndarray:
     # Uniform points on the circle conditioned on all gaps >= delta have gaps
     # delta + (2 pi - 4 delta) * Dirichlet(1, 1, 1, 1): exact, no rejection.
+    # A gap of pi or more leaves all four contacts in a half-plane: the forces cannot balance (no
+    # load is carried; where the empty half-plane is a hemisphere of the load map, the map is
+    # singular).  Such angle sets are no grain of a static packing and are rejected: possible only
+    # for an exclusion below pi/3 (three gaps of at least delta leave at most 2 pi - 3 delta).
     delta = fabric.exclusion
     gaps = delta + (TWO_PI - 4 * delta) * rng.dirichlet(np.ones(4), size=m)
     start = rng.random((m, 1)) * TWO_PI
     theta = np.mod(start + np.concatenate([np.zeros((m, 1)), np.cumsum(gaps[:, :3], axis=1)], axis=1), TWO_PI)
     theta = np.sort(theta, axis=1)
-    return theta[_anisotropy_accept(theta, fabric, rng)]
+    return theta[_anisotropy_accept(theta, fabric, rng) & positively_spanning(theta)]
+
+
+def positively_spanning(theta: np.ndarray) -> np.ndarray:
+    """Whether no gap between cyclically neighbouring contacts reaches pi (the contacts do not all lie
+    in one closed half-plane: the mechanical stability of a frictionless grain), shape (n,).
+
+    Parameters
+    ----------
+    theta : ndarray, shape (n, 4)
+        Angles sorted counter-clockwise within each row, in [0, 2 pi).
+    """
+    gaps = np.diff(theta, axis=1, append=theta[:, :1] + TWO_PI)
+    return np.all(gaps < np.pi, axis=1)
 
 
 # Acceptance of the quartered exclusion at pi/3 is about 0.33 (measured); the
@@ -95,21 +113,41 @@ _ACCEPTANCE_GUESS = 0.3
 def _draw_quartered(fabric: "Fabric", n: int, rng: np.random.Generator) -> np.ndarray:
     """Quadrant j uniform per contact, kept where the exclusion (and the angle density) allow."""
     return _batches(n, lambda left: max(1024, int(1.3 * left / _ACCEPTANCE_GUESS)),
-                    lambda m: _quartered_batch(m, fabric, rng))
+                    lambda m: _quartered_batch(m, fabric, rng), fabric)
 
 
 def _draw_circle(fabric: "Fabric", n: int, rng: np.random.Generator) -> np.ndarray:
     """Four angles around the circle with the exclusion (exact gaps), kept where the angle density allows."""
-    return _batches(n, lambda left: int(1.1 * left) + 64, lambda m: _circle_batch(m, fabric, rng))
+    return _batches(n, lambda left: int(1.1 * left) + 64, lambda m: _circle_batch(m, fabric, rng), fabric)
 
 
-def _batches(n: int, size: Callable[[int], int], batch: Callable[[int], np.ndarray]) -> np.ndarray:
-    """Draw batches until ``n`` grains are kept (oversampled by the acceptance so one or two suffice)."""
-    out, have = [], 0
+#: the sampler refuses a fabric whose measured acceptance is below this (more than 10^4 draws per grain):
+#: an exclusion near pi/2 leaves the quartered draws almost no room (acceptance ~ (pi/2 - delta)^4)
+MIN_ACCEPTANCE = 1e-4
+#: draws before a zero acceptance is trusted: 3 / draws bounds the acceptance (95 %) when none was kept
+PILOT_DRAWS = 30_000
+
+
+def _batches(n: int, size: Callable[[int], int], batch: Callable[[int], np.ndarray],
+             fabric: "Fabric | None" = None) -> np.ndarray:
+    """Draw batches until ``n`` grains are kept (oversampled by the acceptance so one or two suffice).
+
+    Refuses (:class:`SceneError`) a fabric whose measured acceptance is below :data:`MIN_ACCEPTANCE`,
+    after at least :data:`PILOT_DRAWS` draws, instead of drawing without end.
+    """
+    out, have, drawn = [], 0, 0
     while have < n:
-        got = batch(size(n - have))
+        m = size(n - have)
+        got = batch(m)
         out.append(got)
         have += got.shape[0]
+        drawn += m
+        if have < n and drawn >= PILOT_DRAWS and max(have, 3) / drawn < MIN_ACCEPTANCE:
+            what = f"exclusion {fabric.exclusion:.6g} rad" if fabric is not None else "this fabric"
+            raise SceneError(
+                f"fabric {what}: the sampler kept {have:,d} of {drawn:,d} draws (acceptance below "
+                f"{MIN_ACCEPTANCE:g}), {n:,d} grains would need more than {n / MIN_ACCEPTANCE:.3g} draws; "
+                "an exclusion this close to pi/2 leaves four contacts no room: use a smaller one")
     return np.concatenate(out)[:n] if out else np.empty((0, 4))
 
 

@@ -11,7 +11,9 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from scipy import integrate, optimize, special
+from scipy import integrate, special
+
+from .interrupts import optimize  # scipy.optimize; its fits skipped while an interrupted run is written
 
 __all__ = ["fit_chicago", "fit_tail", "fit_powerlaw_low", "fit_bessel_x", "fit_pw", "fit_pst", "fit_psi_gaussian",
            "chicago_law", "bessel_x_law", "pw_law", "pst_law", "bessel_moments"]

@@ -165,7 +165,11 @@ class FullSolver(Solver):
         self.target = np.array([scene.stress.w_x, scene.stress.w_y])
         ok = statics.stable
         if not ok.all():
-            raise SceneError(f"{(~ok).sum()} grains have no stable interval; the full solver needs every grain stable")
+            singular = int(np.sum(~ok & (np.abs(statics.c).sum(axis=1) == 0)))
+            why = (f" ({singular} with a singular load map: three contacts in one quadrant, possible for an "
+                   "exclusion below pi/4)" if singular else "")
+            raise SceneError(f"{(~ok).sum()} of {ok.size} grains have no stable interval{why}; the full solver "
+                             "needs every grain stable: use the MSTE (--method msa-1) or a larger exclusion")
         self._theta_red = sym.reduce(statics.theta)  # (n, 4)
         self._width = statics.width  # (n,): a property, computed once here
         self._grains: kernels.FixedGrains | None = None  # what the passes read (made on the first step)

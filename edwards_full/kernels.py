@@ -80,25 +80,39 @@ def compiled_twin(compiled_fn: Callable) -> Callable[[Callable], Callable]:
 
 
 # -- grains --------------------------------------------------------------------------------------------------
+#: a grain's load map is singular for the solve below this Hadamard ratio |det A| / prod |A_i| (1 for
+#: orthogonal rows; grains of the built-in fabrics lie above 1e-3): it is marked unstable, not solved
+CONDITION_FLOOR = 1e-12
+
+
 def grain_statics(theta: np.ndarray) -> tuple[np.ndarray, ...]:
     """``(theta, c, d, s_lo, s_hi)`` of :func:`edwards_full.statics.solve_grains` for angles (n, 4).
 
     Compiled: the hemisphere matrix and a pivoted elimination per grain; a singular grain sends
-    the whole call to numpy, whose solve raises for it.
+    the whole call to numpy.  Grains whose map is singular or nearly so (:data:`CONDITION_FLOOR`: all
+    contacts in one half-plane) get an empty stable interval and c = d = 0 instead of a crash.
     """
     from .statics import hemisphere_matrix, stable_interval
 
-    if compiled() and theta.shape[0] > 0:  # one compiled pass per grain (same formulas)
+    A = hemisphere_matrix(theta)
+    with np.errstate(all="ignore"):
+        bad = ~(np.abs(np.linalg.det(A)) > CONDITION_FLOOR * np.prod(np.linalg.norm(A, axis=2), axis=1))
+    if compiled() and theta.shape[0] > 0 and not bad.any():  # one compiled pass per grain (same formulas)
         theta = np.ascontiguousarray(theta)
         c, d, lohi = np.empty_like(theta), np.empty_like(theta), np.empty((theta.shape[0], 2))
         if _kernels.grain_statics(theta, c, d, lohi) == 0:
             return theta, c, d, lohi[:, 0].copy(), lohi[:, 1].copy()
-    A = hemisphere_matrix(theta)
+    if bad.any():
+        A = A.copy()
+        A[bad] = np.eye(4)
     rhs = np.broadcast_to(np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]), (theta.shape[0], 4, 2))
     ab = np.linalg.solve(A, rhs)  # (n, 4, 2): columns a, b
     a, b = ab[..., 0], ab[..., 1]
     c, d = a + b, a - b
     s_lo, s_hi = stable_interval(c, d)
+    if bad.any():
+        c[bad] = d[bad] = 0.0
+        s_lo[bad] = s_hi[bad] = 0.0
     return theta, c, d, s_lo, s_hi
 
 

@@ -19,6 +19,9 @@ __all__ = ["Fabric", "Stress", "Scene", "Symmetry", "SceneError", "SYMMETRY_LEVE
 Protocol = Literal["exact", "paper"]
 
 
+#: the longest scene text read (a scene is a few hundred characters)
+MAX_SCENE_CHARS = 1 << 20
+
 # Symmetry levels, from the smallest model to the largest.  Each level names
 # the domain of the reduced contact angle on which P(F | theta) is modelled.
 SYMMETRY_LEVELS = ("isotropic", "quarter-mirror", "reflect", "full")
@@ -125,11 +128,15 @@ class Fabric:
     quartered: bool = True
 
     def __post_init__(self) -> None:
+        if not isinstance(self.kind, str):
+            raise SceneError(f"fabric kind must be a string, got {self.kind!r}")
+        if not isinstance(self.quartered, bool):  # "yes" or 1 is not a bool: say so rather than guess
+            raise SceneError(f"fabric quartered must be true or false, got {self.quartered!r}")
         if self.kind not in FABRIC_KINDS:
             raise SceneError(f"fabric kind {self.kind!r} is unknown; choose {_choices(FABRIC_KINDS)}")
         for name in ("exclusion", "epsilon", "phi"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise SceneError(f"fabric {name} must be a finite number, got {value!r}")
         if not 0.0 <= self.exclusion < math.pi / 2:
             raise SceneError(
@@ -158,7 +165,8 @@ class Stress:
     def __post_init__(self) -> None:
         for name in ("w_x", "w_y"):
             value = getattr(self, name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or value <= 0:
                 raise SceneError(f"stress {name} must be a positive finite number, got {value!r}")
 
     @property
@@ -203,7 +211,7 @@ class Scene:
             raise SceneError("scene fabric must be a Fabric")
         if not isinstance(self.stress, Stress):
             raise SceneError("scene stress must be a Stress")
-        if self.protocol not in ("exact", "paper"):
+        if not isinstance(self.protocol, str) or self.protocol not in ("exact", "paper"):
             raise SceneError(f"fabric protocol {self.protocol!r} is unknown; choose exact or paper")
         if self.protocol == "paper" and not self.fabric.is_quartered:
             raise SceneError("the paper protocol weights attempted angles per quadrant; it needs a quartered fabric")
@@ -227,6 +235,9 @@ class Scene:
         unknown = set(data) - {"fabric", "stress", "protocol"}
         if unknown:
             raise SceneError(f"unknown scene field(s): {sorted(unknown)}")
+        for part in ("fabric", "stress"):
+            if not isinstance(data.get(part, {}), dict):
+                raise SceneError(f"scene {part} must be a JSON object of its fields, got {data[part]!r}")
         try:
             fabric = Fabric(**data.get("fabric", {}))
             stress = Stress(**data.get("stress", {}))
@@ -236,10 +247,20 @@ class Scene:
 
     @classmethod
     def from_json(cls, text: str) -> "Scene":
+        if isinstance(text, (bytes, bytearray)):
+            try:
+                text = bytes(text).decode("utf-8")
+            except UnicodeDecodeError as err:
+                raise SceneError(f"scene is not UTF-8 text (a binary file?): {err}") from None
+        if len(text) > MAX_SCENE_CHARS:
+            raise SceneError(f"scene text is {len(text):,d} characters; a scene is a few hundred "
+                             f"(at most {MAX_SCENE_CHARS:,d})")
         try:
             data = json.loads(text)
         except json.JSONDecodeError as err:
             raise SceneError(f"scene is not valid JSON: {err}") from None
+        except RecursionError:
+            raise SceneError("scene JSON is nested too deeply (a scene is two levels deep)") from None
         return cls.from_dict(data)
 
     def replace(self, **changes: Any) -> "Scene":

@@ -5,7 +5,7 @@
 
 Every case runs ``edwards-full ARGS`` in a fresh directory holding only its inputs, and is judged:
 
-- ``handled``: exit status 2, exactly one line on stderr (``edwards-full: error: ...``) that names the
+- ``handled``: exit status 2 (74 where an output cannot be written: a full disk), exactly one line on stderr (``edwards-full: error: ...``) that names the
   problem (one of the case's words), no traceback, every input unchanged (SHA-256 before and after),
   nothing new written in the directory (no output, no ``.part``);
 - ``ok``: a case that must run (``expect="run"``) did, and its check passed;
@@ -41,6 +41,8 @@ from typing import Callable, Sequence
 #: address-space limit of every case (bytes): a tree that allocates for 10^9 grains meets it at once
 MEMORY_LIMIT = 8 << 30
 NOBODY = 65534
+#: multiplies every case's time limit (a loaded machine: ``--timeout-scale``)
+TIMEOUT_SCALE = 1.0
 
 
 # -- the cases -------------------------------------------------------------------------------------------
@@ -85,6 +87,8 @@ class Case:
     timeout: float = 60.0
     group: str = "already handled"
     allowed_new: tuple[str, ...] = ()
+    rc: int = 2
+    last_line: bool = False
 
 
 @dataclass
@@ -270,10 +274,10 @@ CASES: list[Case] = [
     Case("sample: bad scheduler address", ["sample", "sol.nc", "--grains", "10", "--stat", "pst", "--scheduler",
                                            "not an address", "--out", "x.nc"], ("scheduler", "address"),
          needs=("sol.nc",), group="tracebacks"),
-    Case("full disk while writing", [*MSA, *SMALL, "--out", "x.nc"], ("disk", "space", "full"), fsize=100 * 1024,
-         group="tracebacks"),
+    Case("full disk while writing", [*MSA, *SMALL, "--max-iter", "3", "--out", "x.nc"],
+         ("disk", "space", "full"), fsize=100 * 1024, rc=74, last_line=True, group="tracebacks"),
     Case("full disk, sample", ["sample", "sol.nc", "--grains", "2000", "--stat", "pst", "--stat", "pair", "--quiet",
-                               "--out", "x.nc"], ("disk", "space", "full"), needs=("sol.nc",), fsize=20 * 1024,
+                               "--out", "x.nc"], ("disk", "space", "full"), needs=("sol.nc",), fsize=20 * 1024, rc=74,
          group="tracebacks"),
 
     # -- inputs destroyed ---------------------------------------------------------------------------------
@@ -305,8 +309,8 @@ CASES: list[Case] = [
     Case("exclusion 1.5707 (no grain can be drawn)", [*SC, "--out", "x.nc"],
          ("exclusion", "acceptance"), setup=_scene("s.json", {"fabric": {"exclusion": 1.5707}}),
          timeout=30, group="accepted silently"),
-    Case("scene file's protocol kept", [*MSA, "--grains", "1000", "--seed", "1", "--quiet", "--scene", "paper.json",
-                                        "--out", "d1.nc"], expect="run", check=_check_protocol,
+    Case("scene file's protocol kept", [*MSA, "--grains", "500", "--max-iter", "3", "--seed", "1", "--quiet",
+                                        "--scene", "paper.json", "--out", "d1.nc"], expect="run", check=_check_protocol,
          setup=_scene("paper.json", {"protocol": "paper"}), timeout=120, group="wrong science",
          allowed_new=("d1.nc",)),
 
@@ -324,13 +328,16 @@ def make_fixtures(d: Path, runner: "Runner") -> dict[str, Path]:
     import xarray as xr
 
     d.mkdir(parents=True, exist_ok=True)
-    for argv in ([*MSA, "--grains", "1000", "--seed", "1", "--quiet", "--out", "sol.nc"],
+    for argv in ([*CK_RUN, "--checkpoint", "ck.nc", "--out", "sol.nc"],
                  [*MSA, "--grains", "500", "--seed", "1", "--protocol", "paper", "--max-iter", "6", "--quiet",
-                  "--out", "paper.nc"],
-                 [*CK_RUN, "--checkpoint", "ck.nc", "--out", "ckrun.nc"]):
+                  "--out", "paper.nc"]):
         r = runner.run(argv, d, timeout=300)
         if r.rc not in (0, 3) or not (d / argv[-1]).exists():
             raise RuntimeError(f"fixture {argv[-1]} failed (exit {r.rc}): {r.stderr[-2000:]}")
+    # the sampler's kernels compiled (and cached) before the cases: a case under a file-size limit must
+    # not meet numba's cache write instead of the output's
+    runner.run(["sample", "sol.nc", "--grains", "2000", "--stat", "pst", "--stat", "pair", "--quiet", "--out",
+                "warm.nc"], d, timeout=300)
     xr.Dataset({"temperature": ("x", np.arange(3.0))}).to_netcdf(d / "other.nc")
     with xr.open_dataset(d / "sol.nc") as ds:
         ds = ds.load()
@@ -352,53 +359,75 @@ _ZYGOTE = r'''
 import json, os, resource, signal, sys, time, traceback
 sys.argv = ["edwards-full"]
 import edwards_full.cli  # every import once; the zygote itself never computes
-import xarray, scipy.optimize, scipy.ndimage  # noqa: F401  (what the cases reach)
+import xarray, scipy.optimize, scipy.ndimage, matplotlib  # noqa: F401  (what the cases reach)
+try:
+    import edwards_full.plots, edwards_full.api, edwards_full.sampling  # noqa: F401
+except ImportError:
+    pass
 out = sys.stdout
 out.write("ready\n"); out.flush()
-for line in sys.stdin:
-    job = json.loads(line)
-    t0 = time.perf_counter()
-    pid = os.fork()
-    if pid == 0:
-        try:
-            os.chdir(job["cwd"])
-            os.environ.update(job["env"])
-            resource.setrlimit(resource.RLIMIT_AS, (job["mem"], job["mem"]))
-            if job["fsize"]:
-                resource.setrlimit(resource.RLIMIT_FSIZE, (job["fsize"], job["fsize"]))
-            if job["uid"] is not None:
-                os.setgroups([]); os.setgid(job["uid"]); os.setuid(job["uid"])
-            fo = os.open(job["stdout"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            fe = os.open(job["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
-            os.dup2(fo, 1); os.dup2(fe, 2)
-            sys.stdout = open(1, "w", closefd=False); sys.stderr = open(2, "w", closefd=False)
-            signal.signal(signal.SIGINT, signal.default_int_handler)
-            signal.signal(signal.SIGTERM, signal.SIG_DFL)
-            import warnings
-            warnings.resetwarnings()
-            sys.argv = ["edwards-full", *job["argv"]]
-            rc = edwards_full.cli.main(job["argv"])
-        except SystemExit as e:
-            rc = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
-        except BaseException:
-            traceback.print_exc()
-            rc = 1
-        try:
-            sys.stdout.flush(); sys.stderr.flush()
-        finally:
-            os._exit(rc if isinstance(rc, int) else 1)
-    deadline = t0 + job["timeout"]
+
+
+def child(job):
+    try:
+        os.chdir(job["cwd"])
+        os.environ.update(job["env"])
+        resource.setrlimit(resource.RLIMIT_AS, (job["mem"], job["mem"]))
+        if job["fsize"]:
+            resource.setrlimit(resource.RLIMIT_FSIZE, (job["fsize"], job["fsize"]))
+        if job["uid"] is not None:
+            os.setgroups([]); os.setgid(job["uid"]); os.setuid(job["uid"])
+        fo = os.open(job["stdout"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        fe = os.open(job["stderr"], os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(fo, 1); os.dup2(fe, 2)
+        sys.stdout = open(1, "w", closefd=False); sys.stderr = open(2, "w", closefd=False)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        import warnings
+        warnings.resetwarnings()
+        sys.argv = ["edwards-full", *job["argv"]]
+        rc = edwards_full.cli.main(job["argv"])
+    except SystemExit as e:
+        rc = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    except BaseException:
+        traceback.print_exc()
+        rc = 1
+    try:
+        sys.stdout.flush(); sys.stderr.flush()
+    finally:
+        os._exit(rc if isinstance(rc, int) else 1)
+
+
+def wait(pid, t0, timeout):
     timed_out = False
     while True:
         done, status = os.waitpid(pid, os.WNOHANG)
         if done:
             break
-        if time.perf_counter() > deadline:
-            os.kill(pid, signal.SIGKILL); os.waitpid(pid, 0); timed_out = True; status = -9
+        if time.perf_counter() > t0 + timeout:
+            os.kill(pid, signal.SIGKILL); os.waitpid(pid, 0); timed_out = True
             break
         time.sleep(0.01)
-    rc = None if timed_out else (os.waitstatus_to_exitcode(status))
-    out.write(json.dumps({"rc": rc, "timed_out": timed_out, "wall": time.perf_counter() - t0}) + "\n")
+    rc = None if timed_out else os.waitstatus_to_exitcode(status)
+    return {"rc": rc, "timed_out": timed_out, "wall": time.perf_counter() - t0}
+
+
+started = {}
+for line in sys.stdin:
+    job = json.loads(line)
+    if job.get("cmd") == "wait":  # a child started with cmd "start"
+        rep = wait(job["pid"], started.pop(job["pid"]), job["timeout"])
+    else:
+        t0 = time.perf_counter()
+        pid = os.fork()
+        if pid == 0:
+            child(job)
+        if job.get("cmd") == "start":
+            started[pid] = t0
+            rep = {"pid": pid}
+        else:
+            rep = wait(pid, t0, job["timeout"])
+    out.write(json.dumps(rep) + "\n")
     out.flush()
 '''
 
@@ -406,15 +435,22 @@ for line in sys.stdin:
 class Runner:
     """Runs ``edwards-full ARGV`` of a tree: ``subprocess`` (a fresh interpreter each) or ``fork`` (a zygote)."""
 
-    def __init__(self, tree: str | os.PathLike, mode: str = "fork", python: str = sys.executable) -> None:
+    def __init__(self, tree: str | os.PathLike, mode: str = "fork", python: str = sys.executable,
+                 isolated_cache: bool | None = None) -> None:
         self.tree, self.mode, self.python = str(Path(tree).resolve()), mode, python
         self.cache = tempfile.mkdtemp(prefix="robust-numba-")
         os.chmod(self.cache, 0o777)
+        # numba's cache in a directory of its own: nothing is written into the tree (a tree under
+        # comparison, or a fresh interpreter as user nobody, who cannot write there); else the tree's
+        # own cache, compiled once (the test suite)
+        self.isolated = (mode == "subprocess") if isolated_cache is None else isolated_cache
         self._zygote = None
 
     def env(self) -> dict:
-        return {"PYTHONPATH": self.tree, "NUMBA_CACHE_DIR": self.cache, "PYTHONWARNINGS": "default", "PYTHONDONTWRITEBYTECODE": "1",
-                "HOME": self.cache}
+        env = {"PYTHONPATH": self.tree, "PYTHONWARNINGS": "default", "PYTHONDONTWRITEBYTECODE": "1"}
+        if self.isolated:
+            env.update(NUMBA_CACHE_DIR=self.cache, HOME=self.cache)
+        return env
 
     def _start(self):
         env = {**os.environ, **self.env()}
@@ -438,13 +474,9 @@ class Runner:
         os.chmod(out_f, 0o666), os.chmod(err_f, 0o666)
         try:
             if self.mode == "fork":
-                if self._zygote is None:
-                    self._start()
                 job = dict(argv=list(argv), cwd=str(cwd), env=self.env(), mem=MEMORY_LIMIT, fsize=fsize, uid=uid,
                            stdout=str(out_f), stderr=str(err_f), timeout=timeout)
-                self._zygote.stdin.write(json.dumps(job) + "\n")
-                self._zygote.stdin.flush()
-                rep = json.loads(self._zygote.stdout.readline())
+                rep = self._ask(job)
                 rc, timed_out, wall = rep["rc"], rep["timed_out"], rep["wall"]
             else:
                 rc, timed_out, wall = self._subprocess(argv, cwd, timeout, uid, fsize, out_f, err_f)
@@ -452,6 +484,23 @@ class Runner:
         finally:
             out_f.unlink(missing_ok=True)
             err_f.unlink(missing_ok=True)
+
+    def _ask(self, job: dict) -> dict:
+        if self._zygote is None:
+            self._start()
+        self._zygote.stdin.write(json.dumps(job) + "\n")
+        self._zygote.stdin.flush()
+        return json.loads(self._zygote.stdout.readline())
+
+    def start(self, argv: Sequence[str], cwd: Path, stderr: Path, stdout: Path | None = None) -> int:
+        """Fork a child running ``edwards-full ARGV`` and return its pid at once (fork mode; for signals)."""
+        job = dict(cmd="start", argv=list(argv), cwd=str(cwd), env=self.env(), mem=MEMORY_LIMIT, fsize=None, uid=None,
+                   stdout=str(stdout or os.devnull), stderr=str(stderr), timeout=0)
+        return self._ask(job)["pid"]
+
+    def wait(self, pid: int, timeout: float = 120.0) -> dict:
+        """``{"rc", "timed_out", "wall"}`` of a child of :meth:`start` (killed after ``timeout``)."""
+        return self._ask(dict(cmd="wait", pid=pid, timeout=timeout))
 
     def _subprocess(self, argv, cwd, timeout, uid, fsize, out_f, err_f):
         import resource
@@ -496,7 +545,7 @@ def judge(case: Case, before: dict, after: dict, r: Result, d: Path) -> tuple[st
     new = [n for n in after if n not in before and n not in case.allowed_new]
     first = lines[0][:160] if lines else ""
     if r.timed_out:
-        return "hang", f"no exit within {case.timeout:.0f} s"
+        return "hang", f"no exit within {case.timeout * TIMEOUT_SCALE:.0f} s"
     if changed:
         return "destroyed input", f"changed or removed: {', '.join(changed)}"
     if "Traceback" in r.stderr:
@@ -511,8 +560,11 @@ def judge(case: Case, before: dict, after: dict, r: Result, d: Path) -> tuple[st
         return ("wrong", what) if what else ("ok", f"{r.wall:.1f} s")
     if new:
         return "wrote output", f"exit {r.rc}; wrote {', '.join(new)}"
-    if r.rc != 2:
+    if r.rc != case.rc:
         return f"exit {r.rc}", first
+    if case.last_line and lines:  # warnings of the run may come first; the error is the last line
+        lines = lines[-1:]
+        first = lines[0][:160]
     if len(lines) != 1:
         return "several lines", f"{len(lines)} lines: {first}"
     if not lines[0].startswith("edwards-full: error:"):
@@ -531,7 +583,7 @@ def run_case(case: Case, runner: Runner, fixtures: dict[str, Path], root: Path) 
     if case.setup is not None:
         case.setup(d)
     before = _tree_hashes(d)
-    r = runner.run(case.argv, d, timeout=case.timeout, uid=NOBODY if case.as_nobody else None, fsize=case.fsize)
+    r = runner.run(case.argv, d, timeout=case.timeout * TIMEOUT_SCALE, uid=NOBODY if case.as_nobody else None, fsize=case.fsize)
     after = _tree_hashes(d)
     outcome, detail = judge(case, before, after, r, d)
     for p in d.rglob("*"):  # the unwritable directories, so the tree can be removed
@@ -541,17 +593,20 @@ def run_case(case: Case, runner: Runner, fixtures: dict[str, Path], root: Path) 
             "wall": round(r.wall, 2), "stderr": r.stderr[-3000:]}
 
 
-def run_all(tree, mode: str = "fork", cases: Sequence[Case] = CASES, root: Path | None = None) -> list[dict]:
+def run_all(tree, mode: str = "fork", cases: Sequence[Case] = CASES, root: Path | None = None,
+            isolated_cache: bool | None = None, quiet: bool = False) -> list[dict]:
+    """Every case against ``tree``: one row each (:func:`run_case`)."""
     root = Path(root or tempfile.mkdtemp(prefix="robustness-"))
     os.chmod(root, 0o777)
-    runner = Runner(tree, mode)
+    runner = Runner(tree, mode, isolated_cache=isolated_cache)
     try:
         fixtures = make_fixtures(root / "fixtures", runner)
         rows = []
         for case in cases:
             row = run_case(case, runner, fixtures, root)
             rows.append(row)
-            print(f"{row['outcome']:>16s}  {case.name}: {row['detail']}", file=sys.stderr, flush=True)
+            if not quiet:
+                print(f"{row['outcome']:>16s}  {case.name}: {row['detail']}", file=sys.stderr, flush=True)
         return rows
     finally:
         runner.close()
@@ -595,9 +650,17 @@ def main(argv=None) -> int:
     p.add_argument("--before", default=None, help="rows of an earlier run (JSON): the table's before column")
     p.add_argument("--markdown", default=None, help="write the before/after table here")
     p.add_argument("--only", default=None, help="run the cases whose name contains this")
+    p.add_argument("--names", default=None, help="run the cases named in this JSON rows file whose outcome is hang")
+    p.add_argument("--timeout-scale", type=float, default=1.0)
+    p.add_argument("--isolated-cache", action="store_true", help="numba's cache in a temporary directory (fork mode)")
     a = p.parse_args(argv)
+    global TIMEOUT_SCALE
+    TIMEOUT_SCALE = a.timeout_scale
     cases = [c for c in CASES if a.only is None or a.only.lower() in c.name.lower()]
-    rows = run_all(a.tree, a.mode, cases)
+    if a.names:
+        hung = {r["case"] for r in json.loads(Path(a.names).read_text()) if r["outcome"] == "hang"}
+        cases = [c for c in cases if c.name in hung]
+    rows = run_all(a.tree, a.mode, cases, isolated_cache=True if a.isolated_cache else None)
     if a.out:
         Path(a.out).write_text(json.dumps(rows, indent=1))
     print(summary(rows), file=sys.stderr)

@@ -159,7 +159,7 @@ def run_dask(compute, law, names, n_grains, chunk, seed, n_chunks, workers, sche
             else:
                 try:
                     own_client = client = distributed.Client(scheduler, timeout="20s")
-                except (OSError, TimeoutError) as err:
+                except (OSError, TimeoutError, ValueError) as err:
                     raise SamplingError(f"cannot connect to the Dask scheduler at {scheduler}: {err}") from None
                 where = f"dask scheduler {scheduler}"
         else:

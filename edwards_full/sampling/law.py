@@ -115,6 +115,14 @@ def law_from_dataset(ds: xr.Dataset) -> Law:
     t_var = stored.t_var if math.isfinite(stored.t_var) else t * t / 4
     source = {k: ds.attrs[k] for k in ("method", "seed", "n_grains", "converged", "scene", "config", "k",
                                        "source", "status") if k in ds.attrs}
+    for name in ("converged", "seed", "n_grains"):  # integers, as the solver wrote them
+        v = source.get(name, 0)
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) \
+                or (name == "converged" and int(v) not in (0, 1)):
+            raise SamplingError(f"solution attribute {name} must be an integer"
+                                + (" 0 or 1" if name == "converged" else "") + f", got {v!r}")
+        if name in source:
+            source[name] = int(v)
     law = Law(method, scene, config, dens, stored.lam, t, t_var, t, F_norm, source, stored.u_mean, stored.u_var)
     return solver_class(method).prepare_law(law)
 
