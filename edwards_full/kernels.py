@@ -97,22 +97,21 @@ def grain_statics(theta: np.ndarray) -> tuple[np.ndarray, ...]:
     A = hemisphere_matrix(theta)
     with np.errstate(all="ignore"):
         bad = ~(np.abs(np.linalg.det(A)) > CONDITION_FLOOR * np.prod(np.linalg.norm(A, axis=2), axis=1))
-    if compiled() and theta.shape[0] > 0 and not bad.any():  # one compiled pass per grain (same formulas)
+    if bad.any():  # the others solved as they would be alone; these: unstable, c = d = 0
+        n = theta.shape[0]
+        c, d, s_lo, s_hi = np.zeros((n, 4)), np.zeros((n, 4)), np.zeros(n), np.zeros(n)
+        _, c[~bad], d[~bad], s_lo[~bad], s_hi[~bad] = grain_statics(np.ascontiguousarray(theta[~bad]))
+        return theta, c, d, s_lo, s_hi
+    if compiled() and theta.shape[0] > 0:  # one compiled pass per grain (same formulas)
         theta = np.ascontiguousarray(theta)
         c, d, lohi = np.empty_like(theta), np.empty_like(theta), np.empty((theta.shape[0], 2))
         if _kernels.grain_statics(theta, c, d, lohi) == 0:
             return theta, c, d, lohi[:, 0].copy(), lohi[:, 1].copy()
-    if bad.any():
-        A = A.copy()
-        A[bad] = np.eye(4)
     rhs = np.broadcast_to(np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]), (theta.shape[0], 4, 2))
     ab = np.linalg.solve(A, rhs)  # (n, 4, 2): columns a, b
     a, b = ab[..., 0], ab[..., 1]
     c, d = a + b, a - b
     s_lo, s_hi = stable_interval(c, d)
-    if bad.any():
-        c[bad] = d[bad] = 0.0
-        s_lo[bad] = s_hi[bad] = 0.0
     return theta, c, d, s_lo, s_hi
 
 

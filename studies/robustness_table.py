@@ -19,8 +19,10 @@ in a fresh interpreter (a *zygote* that never computes) and forks a child per ca
 traceback and exits 1).  tests/test_robustness.py runs the cases by ``fork``; both modes give the same
 rows (checked on this list, data/robustness.md).
 
-Cases that need an unwritable path run as user ``nobody`` (root may write anywhere), with a numba
-cache directory of their own.  Every case runs under an address-space limit (``MEMORY_LIMIT``) so that
+Cases that need an unwritable path run as user ``nobody`` (root may write anywhere); in subprocess
+mode that needs an interpreter user nobody can run (else the row says ``skipped``).  numba's cache
+goes to a temporary directory (``--isolated-cache``, always in subprocess mode) where the tree
+under test must not be written to.  Every case runs under an address-space limit (``MEMORY_LIMIT``) so that
 a tree which tries to allocate a billion grains fails fast instead of exhausting the machine.
 """
 from __future__ import annotations
@@ -505,6 +507,9 @@ class Runner:
     def _subprocess(self, argv, cwd, timeout, uid, fsize, out_f, err_f):
         import resource
 
+        if uid is not None and not os.access(self.python, os.X_OK, effective_ids=False):
+            pass  # checked in the child: an interpreter user nobody cannot run fails there, reported below
+
         def limits():
             resource.setrlimit(resource.RLIMIT_AS, (MEMORY_LIMIT, MEMORY_LIMIT))
             if fsize:
@@ -517,8 +522,12 @@ class Runner:
         env = {**os.environ, **self.env()}
         t0 = time.perf_counter()
         with open(out_f, "w") as fo, open(err_f, "w") as fe:
-            p = subprocess.Popen([self.python, "-m", "edwards_full", *argv], cwd=cwd, env=env, stdout=fo, stderr=fe,
-                                 preexec_fn=limits)
+            try:
+                p = subprocess.Popen([self.python, "-m", "edwards_full", *argv], cwd=cwd, env=env, stdout=fo,
+                                     stderr=fe, preexec_fn=limits)
+            except PermissionError as err:  # the interpreter lies where user nobody cannot reach: use fork mode
+                fe.write(f"SKIPPED: cannot start the interpreter as user nobody ({err})\n")
+                return None, False, 0.0
             try:
                 rc = p.wait(timeout=timeout)
                 return rc, False, time.perf_counter() - t0
@@ -541,6 +550,8 @@ def _tree_hashes(d: Path) -> dict[str, str]:
 def judge(case: Case, before: dict, after: dict, r: Result, d: Path) -> tuple[str, str]:
     """``(outcome, detail)`` of one case (the module docstring's words)."""
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    if r.stderr.startswith("SKIPPED"):
+        return "skipped", r.stderr.strip()
     changed = [n for n, h in before.items() if after.get(n) != h]
     new = [n for n in after if n not in before and n not in case.allowed_new]
     first = lines[0][:160] if lines else ""

@@ -109,24 +109,30 @@ def test_density_round_trips_through_the_file(small_full, small_full_path):
 
 
 def test_checkpoint_resume_reproduces_the_run(tmp_path):
-    """Five iterations, checkpoint, resume for five more: the same as ten in one go, bit for bit."""
+    """Five iterations, checkpoint, resume to ten (max_iter counts the whole run): the same as ten in one
+    go, bit for bit, the first residuals after the checkpoint included (the checkpoint keeps the last
+    laws; the whole file is compared in tests/test_robustness.py)."""
     import warnings
 
     from edwards_full import NonConvergenceWarning
+    from edwards_full.errors import CheckpointError
 
     ck = tmp_path / "ck.nc"
     base = dict(method="full", n_grains=2000, k=4)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", NonConvergenceWarning)
+        warnings.simplefilter("ignore")
         solve(Scene(), SolverConfig(**base, max_iter=5, min_iter=5), seed=3, checkpoint=ck, checkpoint_every=5)
-        resumed = solve(Scene(), SolverConfig(**base, max_iter=5, min_iter=5), seed=3, resume=ck)
+        with pytest.raises(CheckpointError, match="already holds 5 iterations"):
+            solve(Scene(), SolverConfig(**base, max_iter=5, min_iter=5), seed=3, resume=ck)
+        resumed = solve(Scene(), SolverConfig(**base, max_iter=10, min_iter=10), seed=3, resume=ck)
         straight = solve(Scene(), SolverConfig(**base, max_iter=10, min_iter=10), seed=3)
-    rb, rc = resumed.result.history["residual"], straight.result.history["residual"]
-    assert len(rb) >= 10
-    # the resumed driver has no previous law for its first residual; from then on they agree exactly
-    assert rb[6:10] == rc[6:10]
-    with pytest.raises(ValueError, match="another scene"):
+    rb, rc = resumed.result.history, straight.result.history
+    for key in ("residual", "residual_lag", "noise_floor", "ess", "lambda_x", "mean_w_x"):
+        assert np.array_equal(rb[key], rc[key], equal_nan=True), key
+    with pytest.raises(CheckpointError, match="k 4, not 8"):
         solve(Scene(), SolverConfig(**{**base, "k": 8}), seed=3, resume=ck)
+    with pytest.raises(CheckpointError, match="seed 3, not 4"):
+        solve(Scene(), SolverConfig(**base, max_iter=10), seed=4, resume=ck)
 
 
 def test_python_m_entry_point():
