@@ -200,7 +200,7 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
     import warnings
 
     s = result.pooled
-    if s is None or result.status in ("failed",):
+    if s is None or result.status in ("failed", "interrupted"):  # stopped early: its status says so
         return
     mx, my = s.mean_loads()
     tx, ty = scene.stress.w_x, scene.stress.w_y

@@ -341,11 +341,13 @@ class ContactBinner:
 
         # 2. smooth
         if exact_sample is None:
-            sig = (0.0 if one_d else h_t / dth, h_x / dx)
+            # a kernel wider than the grid smooths it flat whatever its width; the cap bounds the
+            # filter's cost (it grows with the width: bandwidth_factor 1e6 ran for minutes)
+            sig = (0.0 if one_d else min(h_t / dth, float(n_th)), min(h_x / dx, float(grid.n_x)))
             modes = ("wrap" if self.symmetry.periodic else "reflect", "reflect")
             joint = ndimage.gaussian_filter(hist, sigma=sig, mode=modes, truncate=4.0)
             if grid.boundary == "linear":
-                rows = hist if one_d else ndimage.gaussian_filter1d(hist, h_t / dth, axis=0, mode=modes[0],
+                rows = hist if one_d else ndimage.gaussian_filter1d(hist, sig[0], axis=0, mode=modes[0],
                                                                    truncate=4.0)
                 m = min(int(np.ceil(4.0 * h_x / dx)), grid.n_x)
                 mass = joint.sum()
@@ -525,7 +527,7 @@ def boundary_kde_1d(values: np.ndarray, weights: np.ndarray | None, edges: np.nd
     hist, _ = np.histogram(v, bins=edges, weights=w)
     hist = hist / (w.sum() * dx)
     h = boundary_kde_bandwidth(v, w, edges, bandwidth_factor)
-    return ndimage.gaussian_filter1d(hist, h / dx, mode="reflect", truncate=4.0)
+    return ndimage.gaussian_filter1d(hist, min(h / dx, float(hist.size)), mode="reflect", truncate=4.0)
 
 
 def boundary_kde_bandwidth(values: np.ndarray, weights: np.ndarray, edges: np.ndarray,

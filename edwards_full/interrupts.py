@@ -82,6 +82,7 @@ def _raise_interrupt(signum, frame):
 def terminate_as_interrupt() -> None:
     """From now on SIGTERM raises :class:`Terminated` (a KeyboardInterrupt) in the main thread, and both
     signals are remembered (:func:`exit_status`)."""
+    _RECEIVED.clear()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _raise_terminated)
         if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
