@@ -264,6 +264,8 @@ CHECKPOINT: tuple[Group, ...] = (
         Name("X", ("contact",), "MSTE: |F cos theta| of every contact of the population"),
         Name("Y", ("contact",), "MSTE: |F sin theta| of every contact"),
         Name("q_log", ("q_bin",), "MSTE, paper protocol: log attempted-angle weight per reduced-angle bin"),
+        Name("driver_laws", ("law", "residual_bin"), "the last `lag` iterations' P_f on the residual grid (the "
+             "residuals of the next iterations compare with them)"),
     ), attrs=(
         Attr("edwards_full_checkpoint", "1"),
         Attr("scene", "the scene (JSON)"), Attr("config", "the settings (JSON)"), Attr("seed", "root seed"),
@@ -272,6 +274,8 @@ CHECKPOINT: tuple[Group, ...] = (
         Attr("scale, x_tail, tail_slope, bw, n_eff, x_max, period, symmetry",
              "full solver: the law's fields (bw: the two bandwidths, JSON)"),
         Attr("t_mean, t_var, u_mean, u_var", "full solver: the proposal's state"),
+        Attr("driver_state", "the driver's: convergence streak, converged_at, burn-in phase (JSON)"),
+        Attr("solver_state", "what the solver carries between steps, e.g. the MSTE's acceptance (JSON)"),
     )),
 )
 

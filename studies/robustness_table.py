@@ -276,7 +276,7 @@ CASES: list[Case] = [
     Case("sample: bad scheduler address", ["sample", "sol.nc", "--grains", "10", "--stat", "pst", "--scheduler",
                                            "not an address", "--out", "x.nc"], ("scheduler", "address"),
          needs=("sol.nc",), group="tracebacks"),
-    Case("full disk while writing", [*MSA, *SMALL, "--max-iter", "3", "--out", "x.nc"],
+    Case("full disk while writing", [*MSA, *SMALL, "--max-iter", "6", "--out", "x.nc"],
          ("disk", "space", "full"), fsize=100 * 1024, rc=74, last_line=True, group="tracebacks"),
     Case("full disk, sample", ["sample", "sol.nc", "--grains", "2000", "--stat", "pst", "--stat", "pair", "--quiet",
                                "--out", "x.nc"], ("disk", "space", "full"), needs=("sol.nc",), fsize=20 * 1024, rc=74,
@@ -311,7 +311,7 @@ CASES: list[Case] = [
     Case("exclusion 1.5707 (no grain can be drawn)", [*SC, "--out", "x.nc"],
          ("exclusion", "acceptance"), setup=_scene("s.json", {"fabric": {"exclusion": 1.5707}}),
          timeout=30, group="accepted silently"),
-    Case("scene file's protocol kept", [*MSA, "--grains", "500", "--max-iter", "3", "--seed", "1", "--quiet",
+    Case("scene file's protocol kept", [*MSA, "--grains", "500", "--max-iter", "6", "--seed", "1", "--quiet",
                                         "--scene", "paper.json", "--out", "d1.nc"], expect="run", check=_check_protocol,
          setup=_scene("paper.json", {"protocol": "paper"}), timeout=120, group="wrong science",
          allowed_new=("d1.nc",)),
@@ -339,7 +339,10 @@ def make_fixtures(d: Path, runner: "Runner") -> dict[str, Path]:
     # the sampler's kernels compiled (and cached) before the cases: a case under a file-size limit must
     # not meet numba's cache write instead of the output's
     runner.run(["sample", "sol.nc", "--grains", "2000", "--stat", "pst", "--stat", "pair", "--quiet", "--out",
-                "warm.nc"], d, timeout=300)
+                "warm.nc"], d, timeout=600)
+    # and the full solver's (a case's time limit must not go into compiling them)
+    runner.run(["solve", "--method", "full", "--grains", "300", "--k", "4", "--max-iter", "2", "--quiet", "--out",
+                "warm_full.nc"], d, timeout=600)
     xr.Dataset({"temperature": ("x", np.arange(3.0))}).to_netcdf(d / "other.nc")
     with xr.open_dataset(d / "sol.nc") as ds:
         ds = ds.load()
@@ -438,9 +441,12 @@ class Runner:
     """Runs ``edwards-full ARGV`` of a tree: ``subprocess`` (a fresh interpreter each) or ``fork`` (a zygote)."""
 
     def __init__(self, tree: str | os.PathLike, mode: str = "fork", python: str = sys.executable,
-                 isolated_cache: bool | None = None) -> None:
+                 isolated_cache: bool | None = None, cache_dir: str | None = None) -> None:
         self.tree, self.mode, self.python = str(Path(tree).resolve()), mode, python
-        self.cache = tempfile.mkdtemp(prefix="robust-numba-")
+        self.keep_cache = cache_dir is not None
+        if cache_dir is not None:
+            Path(cache_dir).mkdir(parents=True, exist_ok=True)
+        self.cache = cache_dir or tempfile.mkdtemp(prefix="robust-numba-")
         os.chmod(self.cache, 0o777)
         # numba's cache in a directory of its own: nothing is written into the tree (a tree under
         # comparison, or a fresh interpreter as user nobody, who cannot write there); else the tree's
@@ -467,7 +473,8 @@ class Runner:
             self._zygote.stdin.close()
             self._zygote.wait(timeout=30)
             self._zygote = None
-        shutil.rmtree(self.cache, ignore_errors=True)
+        if not self.keep_cache:
+            shutil.rmtree(self.cache, ignore_errors=True)
 
     def run(self, argv: Sequence[str], cwd: Path, timeout: float = 60.0, uid: int | None = None,
             fsize: int | None = None) -> Result:
@@ -605,11 +612,11 @@ def run_case(case: Case, runner: Runner, fixtures: dict[str, Path], root: Path) 
 
 
 def run_all(tree, mode: str = "fork", cases: Sequence[Case] = CASES, root: Path | None = None,
-            isolated_cache: bool | None = None, quiet: bool = False) -> list[dict]:
+            isolated_cache: bool | None = None, quiet: bool = False, cache_dir: str | None = None) -> list[dict]:
     """Every case against ``tree``: one row each (:func:`run_case`)."""
     root = Path(root or tempfile.mkdtemp(prefix="robustness-"))
     os.chmod(root, 0o777)
-    runner = Runner(tree, mode, isolated_cache=isolated_cache)
+    runner = Runner(tree, mode, isolated_cache=isolated_cache, cache_dir=cache_dir)
     try:
         fixtures = make_fixtures(root / "fixtures", runner)
         rows = []
@@ -664,6 +671,9 @@ def main(argv=None) -> int:
     p.add_argument("--names", default=None, help="run the cases named in this JSON rows file whose outcome is hang")
     p.add_argument("--timeout-scale", type=float, default=1.0)
     p.add_argument("--isolated-cache", action="store_true", help="numba's cache in a temporary directory (fork mode)")
+    p.add_argument("--cache-dir", default=None, help="numba's (isolated) cache here, kept between runs")
+    p.add_argument("--cases", default=None, help="run these cases (names separated by ';')")
+    p.add_argument("--merge", default=None, help="rows (JSON) to update with this run's rows, written to --out")
     a = p.parse_args(argv)
     global TIMEOUT_SCALE
     TIMEOUT_SCALE = a.timeout_scale
@@ -671,7 +681,14 @@ def main(argv=None) -> int:
     if a.names:
         hung = {r["case"] for r in json.loads(Path(a.names).read_text()) if r["outcome"] == "hang"}
         cases = [c for c in cases if c.name in hung]
-    rows = run_all(a.tree, a.mode, cases, isolated_cache=True if a.isolated_cache else None)
+    if a.cases:
+        wanted = set(a.cases.split(";"))
+        cases = [c for c in cases if c.name in wanted]
+    rows = run_all(a.tree, a.mode, cases, isolated_cache=True if (a.isolated_cache or a.cache_dir) else None,
+                   cache_dir=a.cache_dir)
+    if a.merge:  # the earlier rows, these cases' replaced (a re-run with longer limits)
+        new = {r["case"]: r for r in rows}
+        rows = [new.get(r["case"], r) for r in json.loads(Path(a.merge).read_text())]
     if a.out:
         Path(a.out).write_text(json.dumps(rows, indent=1))
     print(summary(rows), file=sys.stderr)

@@ -98,13 +98,18 @@ def test_compiled_statics_match_numpy(name, monkeypatch):
     assert np.array_equal(a.stable, b.stable)
 
 
-def test_compiled_statics_singular_grain_raises_like_numpy(monkeypatch):
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_singular_grain_is_unstable_on_both_paths(monkeypatch, enabled):
     """A grain whose four contacts all lie in the right half has no left-hemisphere row: singular.
-    The kernel counts it and the numpy path raises numpy's error (no silent NaN forces)."""
+    Compiled or numpy, it comes out unstable with c = d = 0 (no silent NaN forces, no LinAlgError for
+    the whole call), and the other grain solves as it does alone."""
     theta = np.array([[0.1, 0.5, 5.9, 6.0], [0.3, 1.9, 3.5, 5.0]])
-    monkeypatch.setattr(_kernels, "ENABLED", True)
-    with pytest.raises(np.linalg.LinAlgError):
-        solve_grains(theta)
+    monkeypatch.setattr(_kernels, "ENABLED", enabled)
+    st = solve_grains(theta)
+    alone = solve_grains(theta[1:])
+    assert st.stable.tolist() == [False, True]
+    assert np.all(st.c[0] == 0) and np.all(st.d[0] == 0)
+    assert np.array_equal(st.c[1], alone.c[0]) and st.s_hi[1] == alone.s_hi[0]
 
 
 @pytest.mark.parametrize("level", ["reflect", "quarter-mirror"])

@@ -369,7 +369,8 @@ def test_cli_interrupt_writes_partial(solution_path, tmp_path, capsys, monkeypat
     code, err = _cli(["sample", str(solution_path), "--grains", "2000", "--stat", "pst", "--out", str(out),
                       "--chunk", "400", "--quiet"], capsys)
     assert code == 130
-    with xr.open_dataset(out, engine="netcdf4") as ds:
+    assert not out.exists()  # the chunks done go beside --out, never over it
+    with xr.open_dataset(tmp_path / "partial.partial.nc", engine="netcdf4") as ds:
         assert ds.attrs["partial"] == 1 and ds.attrs["n_grains_done"] == 800
         assert float(ds.pst_weight.sum() + ds.pst_outside) == pytest.approx(800, rel=1e-12)
 
