@@ -41,6 +41,8 @@ class Solution:
     seed: int
     solver: Solver
     result: DriverResult
+    #: what made it: the command line (``edwards-full solve ...``) or the API call (the file's ``history``)
+    call: str = ""
     _dataset: xr.Dataset | None = field(default=None, repr=False)
 
     @property
@@ -108,6 +110,11 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
     """
     scene = Scene() if scene is None else scene
     config = SolverConfig() if config is None else config
+    from . import provenance
+
+    call = provenance.made_by(provenance.api_call("solve", scene, config, seed=seed, start=start, checkpoint=checkpoint,
+                                                  checkpoint_every=checkpoint_every if checkpoint else None,
+                                                  resume=resume))
     if not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     ss_fabric, ss_run = np.random.SeedSequence(int(seed)).spawn(2)
@@ -135,10 +142,10 @@ def solve(scene: Scene | None = None, config: SolverConfig | None = None, seed: 
     try:
         result = driver.run(start_law, rng, state=state, history=history)
     except SolverFailure as err:  # keep what was computed: the caller may still write it
-        err.solution = Solution(scene, config, int(seed), solver, err.partial) if err.partial else None
+        err.solution = Solution(scene, config, int(seed), solver, err.partial, call) if err.partial else None
         raise
     _check_result(result, scene, solver)
-    return Solution(scene, config, int(seed), solver, result)
+    return Solution(scene, config, int(seed), solver, result, call)
 
 
 #: ForceTailWarning above this share of the force on the top 0.1 % of contacts.  Measured (20 000

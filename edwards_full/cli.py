@@ -344,7 +344,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command in :data:`COMMANDS`."""
+    from . import __version__
+
     p = _Parser(prog="edwards-full", description=__doc__.split("\n\n")[0])
+    p.add_argument("--version", action="version", version=f"edwards-full {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for cmd in COMMANDS.values():
         sp = sub.add_parser(cmd.name, help=cmd.help)
@@ -355,10 +358,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .provenance import command_line, invocation
+
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        with invocation(command_line(argv)):  # every file written records this command line (history)
+            return int(args.func(args) or 0)
     except UsageError as err:
         sys.stderr.write(f"edwards-full: error: {err}\n")
         return 2

@@ -19,8 +19,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import xarray as xr
 
-from . import __version__
 from . import observables as ob
+from . import provenance
 from .fabric import angle_density
 from .scene import Symmetry
 from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, entry, has_entry, variable
@@ -200,8 +200,7 @@ def _attrs(o: _Observed) -> dict[str, Any]:
     attrs: dict[str, Any] = {
         "Conventions": "CF-1.8",
         "title": f"edwards_full solution ({cfg.method}, {scene.protocol} protocol)",
-        "history": f"edwards-full solve, seed {sol.seed}",
-        "source": f"edwards_full {__version__}",
+        **provenance.attrs(sol.call or provenance.api_call("solve", scene, cfg, seed=sol.seed)),
         "method": cfg.method, "fabric_protocol": scene.protocol, "scene": scene.to_json(),
         "config": cfg.to_json(), "n_grains": int(cfg.n_grains), "seed": int(sol.seed),
         "converged": int(res.converged), "status": res.status, "message": res.message,

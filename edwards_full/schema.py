@@ -123,6 +123,18 @@ def _fit_names(prefix: str) -> tuple[Name, ...]:
     return tuple(out)
 
 
+#: what made a file (edwards_full.provenance): per run, so two runs of one seed differ only here and in wall_time
+_PROVENANCE = (
+    Attr("history", "UTC_TIME: the command line (edwards-full ...) or the API call (edwards_full.solve(Scene(...), "
+         "SolverConfig(...), seed=S)) that wrote the file"),
+    Attr("date_created", "UTC time of writing, ISO 8601 (2026-12-18T10:30:07Z)"),
+    Attr("source", "edwards_full VERSION, and (git COMMIT) when run from a checkout (+dirty: tracked files changed)"),
+    Attr("git_commit", "the checkout's commit ('' for an installed package)"),
+    Attr("software", "versions of python, numpy, scipy, numba, xarray, netCDF4"),
+    Attr("compiled_kernels", "1: the compiled (numba) kernels ran; 0: the numpy path"),
+    Attr("references", "the paper: P. T. Metzger, Phys. Rev. E 70, 051303 (2004), doi:10.1103/PhysRevE.70.051303"),
+)
+
 # -- the solution file ----------------------------------------------------------------------------------
 SOLUTION: tuple[Group, ...] = (
     Group("Forces", "The contact-force laws of the solution's pooled grains (at most 8 candidates per grain, "
@@ -223,8 +235,7 @@ SOLUTION: tuple[Group, ...] = (
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"),
         Attr("title", "edwards_full solution (METHOD, PROTOCOL protocol)"),
-        Attr("history", "edwards-full solve, seed SEED"),
-        Attr("source", "edwards_full VERSION"),
+        *_PROVENANCE,
         Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2)", True),
         Attr("fabric_protocol", "exact or paper", True),
         Attr("scene", "the scene as a JSON string (Scene.from_json reads it)", True),
@@ -326,7 +337,7 @@ SAMPLE: tuple[Group, ...] = (
     )),
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full large-sample statistics (METHOD, exact protocol)"),
-        Attr("source", "edwards_full VERSION"), Attr("history", "command, seed, grains done, chunk, where"),
+        *_PROVENANCE,
         Attr("method", "the source solution's method"), Attr("stats", "the statistics, comma-separated"),
         Attr("seed", "root seed (chunk i: SeedSequence(seed).spawn(n)[i])"), Attr("chunk", "grains per chunk"),
         Attr("n_grains_requested", "grains asked for"), Attr("n_grains_done", "grains summed"),

@@ -3,8 +3,8 @@
 The references in ``tests/reference/`` were written by ``python -m tests.reference.regenerate``
 (its docstring says what each file is).  Each is recomputed here with the same seeds and compared
 with :func:`xarray.testing.assert_identical`: every variable, coordinate, attribute and dtype.  Only
-wall-clock quantities are dropped (``WALL_CLOCK``): they are the one legitimate difference between
-two runs.  A change meant to move these numbers regenerates the references and says so.
+wall-clock quantities (``WALL_CLOCK``) and the run's provenance (``LEGITIMATELY_DIFFERING``: time,
+command line, checkout, stack) are dropped: they are the legitimate differences between two runs.  A change meant to move these numbers regenerates the references and says so.
 
 The numbers are those of the compiled kernels (numba), which CI installs; the numpy path agrees with
 them to 1e-12 only (tests/test_kernels.py), so without numba this module is skipped.
@@ -23,6 +23,7 @@ import xarray as xr
 from xarray.testing import assert_identical
 
 from edwards_full import _kernels
+from edwards_full.provenance import PER_RUN
 
 from .reference import regenerate as ref
 
@@ -30,6 +31,9 @@ pytestmark = pytest.mark.skipif(not _kernels.enabled(), reason="the references h
 
 #: wall-clock names, per file kind: variables or attributes holding seconds measured on the machine
 WALL_CLOCK = ("wall_time",)
+#: attributes that legitimately differ between two runs of one seed: the provenance of the run (its time,
+#: command line, checkout and library stack: edwards_full.provenance.PER_RUN), and source_solution (a path)
+LEGITIMATELY_DIFFERING = PER_RUN + ("source_solution",)
 #: the references' stack against this run's: bits are compared only on the same one
 STACK_NOW, STACK_REF = ref.stack(), ref.stored_stack()
 if STACK_NOW != STACK_REF:
@@ -40,7 +44,7 @@ if STACK_NOW != STACK_REF:
 
 def _strip(ds: xr.Dataset) -> xr.Dataset:
     ds = ds.drop_vars([v for v in WALL_CLOCK if v in ds.variables])
-    for a in WALL_CLOCK + ("source_solution",):  # source_solution: a path, differs between checkouts
+    for a in WALL_CLOCK + LEGITIMATELY_DIFFERING:
         ds.attrs.pop(a, None)
     return ds
 

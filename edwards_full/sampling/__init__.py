@@ -163,6 +163,11 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
     SamplingError
         A bad argument or a solution that cannot be sampled (raised before any computation).
     """
+    from .. import provenance
+
+    call = provenance.made_by(provenance.api_call(
+        "sampling.sample", str(solution_ds) if isinstance(solution_ds, os.PathLike) else solution_ds, n_grains, seed=seed,
+        stats=tuple(stats), chunk=chunk, candidates=candidates, workers=workers, scheduler=scheduler))
     n_grains = check_count("number of grains", n_grains, 1)
     chunk = check_count("chunk", chunk, 1)
     candidates = check_count("candidates", SAMPLE_CANDIDATES if candidates is None else candidates, 2)
@@ -210,7 +215,7 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         if threads > 1 and n_chunks > 1:
             where = f"in-process, {threads} threads"
     wall = time.perf_counter() - t0
-    return to_dataset(acc, law, names, n_grains, chunk, seed, interrupted, wall, where, source_path)
+    return to_dataset(acc, law, names, n_grains, chunk, seed, interrupted, wall, where, source_path, call)
 
 
 def sample_command(args, usage_error) -> int:

@@ -5,7 +5,7 @@ from typing import TYPE_CHECKING, Any
 
 import xarray as xr
 
-from .. import __version__
+from .. import provenance
 from ..solver import solver_class
 from .chunks import Partial
 from .statistics import STATS
@@ -17,7 +17,7 @@ __all__ = ["to_dataset"]
 
 
 def to_dataset(acc: Partial, law: "Law", names, n_grains, chunk, seed, interrupted, wall, where,
-                source_path) -> xr.Dataset:
+                source_path, call: str = "") -> xr.Dataset:
     data: dict[str, xr.Variable] = {}
     for name in names:
         sums = {k.split("/", 1)[1]: v for k, v in acc.arrays.items() if k.startswith(name + "/")}
@@ -29,8 +29,8 @@ def to_dataset(acc: Partial, law: "Law", names, n_grains, chunk, seed, interrupt
     attrs: dict[str, Any] = {
         "Conventions": "CF-1.8",
         "title": f"edwards_full large-sample statistics ({law.method}, exact protocol)",
-        "source": f"edwards_full {__version__}",
-        "history": f"edwards-full sample, seed {seed}, {acc.n_grains} of {n_grains} grains, chunk {chunk} ({where})",
+        **provenance.attrs(call or f"edwards_full.sampling.sample(<Dataset>, {n_grains}, seed={seed}, "
+                                   f"stats={tuple(names)!r}, chunk={chunk})"),
         "method": law.method, "stats": ",".join(names), "seed": int(seed), "chunk": int(chunk),
         "n_grains_requested": int(n_grains), "n_grains_done": int(acc.n_grains),
         "n_chunks_done": int(acc.n_chunks), "n_chunks": int(-(-n_grains // chunk)),
