@@ -140,11 +140,17 @@ def _law(o: _Observed) -> dict[str, xr.Variable]:
     return density_variables(o.sol.solver.density(o.res.state, o.sample))
 
 
+def _judged(fit: dict) -> dict[str, Any]:
+    """The attributes that say how a fit went: how, whether usable, its quality, chi^2/dof, why."""
+    return {"method": fit.get("method", ""), "ok": int(bool(fit.get("ok", False))),
+            "quality": fit.get("quality", "failed"), "chi2_dof": float(fit.get("chi2_dof", np.nan)),
+            "message": fit.get("message", "")}
+
+
 def _fit_vars(prefix: str, fit: dict) -> dict[str, xr.Variable]:
     out = {}
     for n in FIT_FAMILIES[prefix][0]:
-        out[f"fit_{prefix}_{n}"] = variable(f"fit_{prefix}_{n}", fit.get(n, np.nan), method=fit.get("method", ""),
-                                            ok=int(bool(fit.get("ok", False))))
+        out[f"fit_{prefix}_{n}"] = variable(f"fit_{prefix}_{n}", fit.get(n, np.nan), **_judged(fit))
         out[f"fit_{prefix}_{n}_err"] = variable(f"fit_{prefix}_{n}_err", fit.get(f"{n}_err", np.nan))
     return out
 
@@ -164,10 +170,10 @@ def _fits(o: _Observed) -> dict[str, xr.Variable]:
     out["chicago_param2"] = variable("chicago_param2", np.array(["a", "b", "c", "d"]))
     out["chicago_cov"] = variable("chicago_cov", cov)
     tail = ob.fit_tail(f, P_f, n_eff)
-    out["fit_tail_decay"] = variable("fit_tail_decay", tail.get("kappa", np.nan), method=tail.get("method", ""))
+    out["fit_tail_decay"] = variable("fit_tail_decay", tail.get("kappa", np.nan), **_judged(tail))
     out["fit_tail_decay_err"] = variable("fit_tail_decay_err", tail.get("kappa_err", np.nan))
-    low = ob.fit_powerlaw_low(f, P_f)
-    out["fit_powerlaw_alpha"] = variable("fit_powerlaw_alpha", low.get("alpha", np.nan), method=low.get("method", ""))
+    low = ob.fit_powerlaw_low(f, P_f, n_eff=n_eff)
+    out["fit_powerlaw_alpha"] = variable("fit_powerlaw_alpha", low.get("alpha", np.nan), **_judged(low))
     out["fit_powerlaw_alpha_err"] = variable("fit_powerlaw_alpha_err", low.get("alpha_err", np.nan))
     out.update(_fit_vars("bessel", ob.fit_bessel_x(fx, P_fx, n_eff_x)))
     out.update(_fit_vars("pw", ob.fit_pw(w, P_w[0], o.n_grains_eff)))

@@ -5,6 +5,21 @@ Laws: :func:`chicago_law` (Eq. chicagofit), :func:`bessel_x_law` (Eq. besselfit,
 :func:`fit_powerlaw_low`, :func:`fit_bessel_x`, :func:`fit_pw`, :func:`fit_pst`,
 :func:`fit_psi_gaussian`; each returns the values, their standard errors, the covariance, ``ok``,
 ``message`` and a ``method`` string (how it was fitted: compare like with like).
+
+Every fit also says how good it is: ``chi2_dof`` (chi^2 per degree of freedom against the stated
+sigmas; NaN for the unweighted fits, whose errors come from the residual scatter) and ``quality``:
+
+- ``good``: converged, every parameter determined, chi^2/dof <= 1 + 5 sqrt(2/dof) (consistent with
+  the model within the stated errors: chi^2/dof of a true model is 1 +- sqrt(2/dof));
+- ``misfit``: converged and determined, but chi^2/dof beyond that: the law does not describe the
+  data within its Monte Carlo error (the values are a best compromise; the sigmas of a KDE-smoothed
+  P_f or of correlated contacts are approximate, so read chi^2/dof as a scale, not a p-value);
+- ``ok``: an unweighted fit that converged (no chi^2 to judge it by);
+- ``failed``: no fit, not converged within its cost bound (:data:`MAX_EVALUATIONS`), non-finite,
+  too few samples, or *degenerate* (two parameters correlated within :data:`DEGENERATE_CORRELATION`
+  of +-1, so not separately determined: e.g. the Bessel fit running off to a1 = -2.7e9, a2 = 6.4e9,
+  where the a0 = 2 term no longer matters).  ``ok`` is False, ``message`` says why; the values are
+  kept as the optimiser left them (NaN where no fit ran) and must not be used.
 """
 from __future__ import annotations
 
@@ -55,6 +70,40 @@ def pst_law(s: np.ndarray, t: np.ndarray, A: float, p: float, q: float, c: float
 # ----------------------------------------------------------------------------
 
 _GL_NODES, _GL_WEIGHTS = np.polynomial.legendre.leggauss(6)
+#: the 2-D cell average of P_st: 3 x 3 nodes (cells of 0.05 x 0.05 on a smooth law: error ~ h^6, far below
+#: the Monte Carlo error), a quarter of the cost of 6 x 6 per evaluation
+_GL2_NODES, _GL2_WEIGHTS = np.polynomial.legendre.leggauss(3)
+
+#: the most model evaluations one least-squares fit may make, its numerical Jacobian's included (each
+#: refit counts anew): the bound on a fit's cost.  Measured on 20 000-grain solutions of the paper's scene
+#: (full and msa-1): 10 to 390 evaluations a pass (the most: the Chicago fit's first pass); P_st, the dearest
+#: (36 000 points an evaluation), about 4 ms an evaluation on a loaded 2-core box: <= 8 s for its two passes.
+MAX_EVALUATIONS = 1000
+#: two parameters whose correlation is within this of +-1 are not separately determined (degenerate fit)
+DEGENERATE_CORRELATION = 1e-6
+#: chi^2/dof above 1 + MISFIT_SIGMAS sqrt(2/dof) is a misfit
+MISFIT_SIGMAS = 5.0
+#: fewer effective samples than this per parameter: the histogram is mostly empty bins, the fit is refused
+MIN_SAMPLES_PER_PARAMETER = 25
+
+
+class _BudgetExceeded(Exception):
+    pass
+
+
+class _Counted:
+    """``model`` that raises :class:`_BudgetExceeded` after ``budget`` evaluations (the fit's cost bound)."""
+
+    def __init__(self, model: Callable[..., np.ndarray], budget: int | None = None) -> None:
+        self.model, self.calls = model, 0
+        self.budget = MAX_EVALUATIONS if budget is None else budget
+
+    def __call__(self, *args):
+        self.calls += 1
+        if self.calls > self.budget:
+            raise _BudgetExceeded(f"stopped after {self.budget} model evaluations (the fit's cost bound, "
+                                  "fits.MAX_EVALUATIONS): not converged")
+        return self.model(*args)
 
 
 def _bin_average(model: Callable[..., np.ndarray], x: np.ndarray, params) -> np.ndarray:
@@ -66,21 +115,59 @@ def _bin_average(model: Callable[..., np.ndarray], x: np.ndarray, params) -> np.
 
 def _failed(names: tuple[str, ...], method: str, message: str) -> dict:
     k = len(names)
-    out = {"ok": False, "message": message, "method": method, "names": names,
-           "cov": np.full((k, k), np.nan), "chi2": np.nan, "dof": 0}
+    out = {"ok": False, "quality": "failed", "message": message, "method": method, "names": names,
+           "cov": np.full((k, k), np.nan), "chi2": np.nan, "dof": 0, "chi2_dof": np.nan}
     for nm in names:
         out[nm] = np.nan
         out[nm + "_err"] = np.nan
     return out
 
 
+def _degeneracy(names: tuple[str, ...], cov: np.ndarray) -> str:
+    """'' or why the covariance says the parameters are not separately determined."""
+    var = np.diag(cov)
+    if not np.all(var > 0):
+        bad = [n for n, v in zip(names, var) if not v > 0]
+        return f"degenerate: zero or negative variance of {', '.join(bad)}"
+    corr = cov / np.sqrt(np.outer(var, var))
+    k = len(names)
+    for i in range(k):
+        for j in range(i + 1, k):
+            if 1.0 - abs(corr[i, j]) < DEGENERATE_CORRELATION:
+                return (f"degenerate: {names[i]} and {names[j]} correlated at r = {corr[i, j]:+.9f}, "
+                        "not separately determined (the data fix only a combination of them)")
+    return ""
+
+
 def _pack(names: tuple[str, ...], p: np.ndarray, cov: np.ndarray, method: str, chi2: float,
-          dof: int, message: str = "") -> dict:
+          dof: int, message: str = "", weighted: bool = True) -> dict:
+    """The fit's dict, with its ``quality`` (module docstring) judged from ``cov`` and ``chi2``.
+
+    ``weighted``: chi2 is against stated sigmas (else it is the residual sum of squares of an
+    unweighted fit, whose errors come from the scatter: no chi^2/dof is reported).
+    """
     p, cov = np.asarray(p, float), np.asarray(cov, float)
     err = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    ok = bool(np.all(np.isfinite(p)) and np.all(np.isfinite(err)))
-    out = {"ok": ok, "message": message if ok else (message or "non-finite parameters or errors"),
-           "method": method, "names": names, "cov": cov, "chi2": float(chi2), "dof": int(dof)}
+    chi2_dof = float(chi2) / dof if weighted and dof > 0 else np.nan
+    why = ""
+    if not (np.all(np.isfinite(p)) and np.all(np.isfinite(err)) and np.all(np.isfinite(cov))):
+        why = message or "non-finite parameters or errors"
+    elif dof <= 0:
+        why = "no degrees of freedom"
+    else:
+        why = _degeneracy(names, cov)
+    if why:
+        quality = "failed"
+    elif not weighted:
+        quality = "ok"
+    elif chi2_dof <= 1.0 + MISFIT_SIGMAS * np.sqrt(2.0 / dof):
+        quality = "good"
+    else:
+        quality = "misfit"
+        why = (f"chi2/dof = {chi2_dof:.3g} over {dof} dof: the law does not describe the data within "
+               f"the stated errors (1 +- {np.sqrt(2.0 / dof):.2g} expected)")
+    out = {"ok": quality != "failed", "quality": quality, "message": why or message, "method": method,
+           "names": names, "cov": cov, "chi2": float(chi2), "dof": int(dof), "chi2_dof": chi2_dof}
     for nm, v, e in zip(names, p, err):
         out[nm] = float(v)
         out[nm + "_err"] = float(e)
@@ -109,17 +196,25 @@ def _curve_fit(model, x, y, sigma, p0, names, method, bounds=(-np.inf, np.inf),
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             with np.errstate(all="ignore"):
-                p, cov = optimize.curve_fit(model, x, y, p0=p0, sigma=sigma, absolute_sigma=True,
-                                            bounds=bounds, maxfev=20000)
+                # each pass may make MAX_EVALUATIONS model evaluations (its Jacobian's included): bounded cost
+                p, cov = optimize.curve_fit(_Counted(model), x, y, p0=p0, sigma=sigma, absolute_sigma=True,
+                                            bounds=bounds, max_nfev=MAX_EVALUATIONS)  # (least_squares' own
+                # max_nfev leaves out the Jacobian's evaluations: _Counted bounds them all)
                 if refit_sigma is not None:
                     sigma = refit_sigma(model(x, *p))
-                    p, cov = optimize.curve_fit(model, x, y, p0=p, sigma=sigma, absolute_sigma=True,
-                                                bounds=bounds, maxfev=20000)
+                    p, cov = optimize.curve_fit(_Counted(model), x, y, p0=p, sigma=sigma, absolute_sigma=True,
+                                                bounds=bounds, max_nfev=MAX_EVALUATIONS)
                 resid = (y - model(x, *p)) / sigma
         chi2 = float(np.sum(resid ** 2))
         return _pack(names, p, cov, method, chi2, y.size - len(p0))
+    except _BudgetExceeded as exc:
+        return _failed(names, method, str(exc))
     except Exception as exc:  # noqa: BLE001 - a fit must never crash the caller
         return _failed(names, method, f"{type(exc).__name__}: {exc}")
+
+
+def _too_few(n_eff: float, names: tuple[str, ...]) -> bool:
+    return not (n_eff >= MIN_SAMPLES_PER_PARAMETER * len(names))
 
 
 def _clean(*arrs):
@@ -159,8 +254,8 @@ def fit_chicago(f: np.ndarray, P_f: np.ndarray, n_eff: float,
               "bin-averaged model, Poisson sigma sqrt(max(P,1/(n df))/(n df)) from the data, then once from the fitted model")
     try:
         f, P = _clean(f, P_f)
-        if f.size < 6 or not (n_eff > 0):
-            return _failed(names, method, "too few finite bins or n_eff <= 0")
+        if f.size < 6 or _too_few(n_eff, names):
+            return _failed(names, method, f"too few finite bins or samples (n_eff = {n_eff:g})")
         df = f[1] - f[0]
         sig = _poisson_sigma(P, n_eff, df)
         model = lambda x, a, b, c, d: _bin_average(chicago_law, x, (a, b, c, d))
@@ -203,8 +298,8 @@ def fit_tail(f: np.ndarray, P_f: np.ndarray, n_eff: float, window: tuple[float, 
     try:
         f, P = _clean(f, P_f)
         sel = (f >= window[0]) & (f <= window[1]) & (P > 0)
-        if sel.sum() < 3 or not (n_eff > 0):
-            return _failed(names, method, "fewer than 3 positive bins in the window")
+        if sel.sum() < 3 or _too_few(n_eff, names):
+            return _failed(names, method, f"fewer than 3 positive bins in the window or too few samples (n_eff = {n_eff:g})")
         df = f[1] - f[0]
         x, y = f[sel], np.log(P[sel])
         X = np.column_stack([-x, np.ones_like(x)])
@@ -220,7 +315,8 @@ def fit_tail(f: np.ndarray, P_f: np.ndarray, n_eff: float, window: tuple[float, 
         return _failed(names, method, f"{type(exc).__name__}: {exc}")
 
 
-def fit_powerlaw_low(f: np.ndarray, P_f: np.ndarray, window: tuple[float, float] = (0.2, 0.9)) -> dict:
+def fit_powerlaw_low(f: np.ndarray, P_f: np.ndarray, window: tuple[float, float] = (0.2, 0.9),
+                     n_eff: float | None = None) -> dict:
     """Exponent alpha of P_f ~ f^alpha over ``window`` (unweighted log-log LS).
 
     The standard error is from the residual scatter (no sample size needed).
@@ -229,6 +325,9 @@ def fit_powerlaw_low(f: np.ndarray, P_f: np.ndarray, window: tuple[float, float]
     ----------
     f, P_f : ndarray, shape (b,)
     window : (float, float)
+    n_eff : float, optional
+        Effective samples behind P_f: with too few (a KDE of a handful of contacts is smooth
+        anywhere) the fit is refused.
 
     Returns
     -------
@@ -242,6 +341,8 @@ def fit_powerlaw_low(f: np.ndarray, P_f: np.ndarray, window: tuple[float, float]
         sel = (f >= window[0]) & (f <= window[1]) & (P > 0) & (f > 0)
         if sel.sum() < 4:
             return _failed(names, method, "fewer than 4 positive bins in the window")
+        if n_eff is not None and _too_few(n_eff, names):
+            return _failed(names, method, f"too few samples (n_eff = {n_eff:g})")
         X = np.column_stack([np.log(f[sel]), np.ones(sel.sum())])
         y = np.log(P[sel])
         beta, *_ = np.linalg.lstsq(X, y, rcond=None)
@@ -249,7 +350,7 @@ def fit_powerlaw_low(f: np.ndarray, P_f: np.ndarray, window: tuple[float, float]
         dof = y.size - 2
         s2 = float(res @ res) / dof
         cov = s2 * np.linalg.inv(X.T @ X)
-        return _pack(names, beta, cov, method, float(res @ res), dof)
+        return _pack(names, beta, cov, method, float(res @ res), dof, weighted=False)
     except Exception as exc:  # noqa: BLE001
         return _failed(names, method, f"{type(exc).__name__}: {exc}")
 
@@ -281,8 +382,8 @@ def fit_bessel_x(fx: np.ndarray, P_fx: np.ndarray, n_eff: float,
               "bin-averaged model, first (f=0) bin excluded")
     try:
         f, P = _clean(fx, P_fx)
-        if f.size < 6 or not (n_eff > 0):
-            return _failed(names, method, "too few finite bins or n_eff <= 0")
+        if f.size < 6 or _too_few(n_eff, names):
+            return _failed(names, method, f"too few finite bins or samples (n_eff = {n_eff:g})")
         df = f[1] - f[0]
         keep = f - 0.5 * df > 0.5 * df * 1e-9  # drop the bin whose lower edge is 0
         x, y = f[keep], P[keep]
@@ -328,8 +429,8 @@ def fit_pw(w: np.ndarray, P_w0: np.ndarray, n_eff: float, p0: tuple[float, float
     p0 = (4.0 ** 4 / 6.0, 3.0, 4.0) if p0 is None else p0
     try:
         x, P = _clean(w, P_w0)
-        if x.size < 5 or not (n_eff > 0):
-            return _failed(names, method, "too few finite bins or n_eff <= 0")
+        if x.size < 5 or _too_few(n_eff, names):
+            return _failed(names, method, f"too few finite bins or samples (n_eff = {n_eff:g})")
         dw = x[1] - x[0]
         sig = _poisson_sigma(P, n_eff, dw)
         model = lambda z, A, al, be: _bin_average(pw_law, z, (A, al, be))
@@ -365,7 +466,7 @@ def fit_pst(s: np.ndarray, t: np.ndarray, P_st: np.ndarray, n_eff: float,
         ``A, p, q, c`` with ``*_err``, ``cov`` (4, 4), ``ok``, ``method``, ...
     """
     names = ("A", "p", "q", "c")
-    method = "P_st = A cos(pi s/2) t^p exp(-q t) exp(-c s^2): weighted LS on the 2-D grid, Poisson sigma (data, then model), cell-averaged model"
+    method = "P_st = A cos(pi s/2) t^p exp(-q t) exp(-c s^2): weighted LS on the 2-D grid, Poisson sigma (data, then model), cell-averaged model (3 x 3 Gauss-Legendre)"
     try:
         s = np.asarray(s, float).ravel()
         t = np.asarray(t, float).ravel()
@@ -377,17 +478,17 @@ def fit_pst(s: np.ndarray, t: np.ndarray, P_st: np.ndarray, n_eff: float,
             p0 = (5.0 ** 5 / 24.0 / zs, 4.0, 5.0, 7.9)
         S, T = np.meshgrid(s, t, indexing="ij")
         Sf, Tf, Pf = _clean(S, T, P)
-        if Pf.size < 8 or not (n_eff > 0):
-            return _failed(names, method, "too few finite cells or n_eff <= 0")
+        if Pf.size < 8 or _too_few(n_eff, names):
+            return _failed(names, method, f"too few finite cells or samples (n_eff = {n_eff:g})")
         cell = (s[1] - s[0]) * (t[1] - t[0])
         sig = _poisson_sigma(Pf, n_eff, cell)
         X = np.vstack([Sf, Tf])
         ds, dt = s[1] - s[0], t[1] - t[0]
-        gs = Sf[:, None, None] + 0.5 * ds * _GL_NODES[None, :, None]
-        gt = Tf[:, None, None] + 0.5 * dt * _GL_NODES[None, None, :]
-        gw = 0.25 * _GL_WEIGHTS[:, None] * _GL_WEIGHTS[None, :]
+        gs = Sf[:, None, None] + 0.5 * ds * _GL2_NODES[None, :, None]
+        gt = Tf[:, None, None] + 0.5 * dt * _GL2_NODES[None, None, :]
+        gw = 0.25 * _GL2_WEIGHTS[:, None] * _GL2_WEIGHTS[None, :]
 
-        def model(z, A, p, q, c):  # cell average (6 x 6 Gauss-Legendre); z only fixes the cells
+        def model(z, A, p, q, c):  # cell average (3 x 3 Gauss-Legendre); z only fixes the cells
             return (pst_law(gs, gt, A, p, q, c) * gw).sum(axis=(1, 2))
         return _curve_fit(model, X, Pf, sig, p0, names, method,
                           bounds=([0.0, -0.99, 1e-6, -np.inf], [np.inf, np.inf, np.inf, np.inf]),
@@ -432,8 +533,11 @@ def fit_psi_gaussian(s: np.ndarray, psi: np.ndarray, c0: float = 7.9) -> dict:
         model = lambda z, c: np.sqrt(c / np.pi) * np.exp(-c * z * z)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            p, cov = optimize.curve_fit(model, s, y, p0=(c0,), bounds=([1e-6], [np.inf]), maxfev=20000)
+            p, cov = optimize.curve_fit(_Counted(model), s, y, p0=(c0,), bounds=([1e-6], [np.inf]),
+                                        max_nfev=MAX_EVALUATIONS)
         res = y - model(s, *p)
-        return _pack(names, p, cov, method, float(res @ res), s.size - 1)
+        return _pack(names, p, cov, method, float(res @ res), s.size - 1, weighted=False)
+    except _BudgetExceeded as exc:
+        return _failed(names, method, str(exc))
     except Exception as exc:  # noqa: BLE001
         return _failed(names, method, f"{type(exc).__name__}: {exc}")

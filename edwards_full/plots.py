@@ -97,8 +97,18 @@ def _scalar(ds: xr.Dataset, name: str) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def _fit_failed(ds: xr.Dataset, names: Sequence[str]) -> str:
+    """'' or the message of a fit flagged failed (``ok`` = 0 on its values): its curve is not drawn."""
+    for n in names:
+        if n in ds.variables and str(ds[n].attrs.get("ok", 1)) in ("0", "False"):
+            return str(ds[n].attrs.get("message", "failed"))
+    return ""
+
+
 def _params(ds: xr.Dataset, names: Sequence[str]) -> tuple[float, ...] | None:
-    """All of the scalars ``names`` (see :func:`_scalar`), or None if any is missing."""
+    """All of the scalars ``names`` (see :func:`_scalar`), or None if any is missing or the fit failed."""
+    if _fit_failed(ds, names):
+        return None
     vals = [_scalar(ds, n) for n in names]
     return None if any(v is None for v in vals) else tuple(vals)  # type: ignore[arg-type]
 
@@ -374,6 +384,9 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     x0 = float(fx.min()) if fx.min() > 0 else 0.25 * float(np.min(_widths(fx)))
     xx = np.linspace(x0, fx.max(), 300)
     bes = _params(ds, ("fit_bessel_a1", "fit_bessel_a2", "fit_bessel_beta"))
+    why = _fit_failed(ds, ("fit_bessel_a1",))
+    if why:
+        curves.append((xx[:0], xx[:0], " ", "C0", f"Bessel fit failed ({why.split(':')[0]}): not drawn"))
     if bes is not None:
         a1, a2, beta = bes
         curves.append((xx, ob.bessel_x_law(xx, a1, a2, beta), "-", "C0",

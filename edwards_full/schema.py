@@ -104,7 +104,7 @@ N_THETA_BINS = 32
 RESIDUAL_NORM = "L1 distance of P_f between iterations (histogram on f in [0, 8], bins of 0.05)"
 
 #: the paper's fits: prefix -> (parameters, what is fitted); each parameter p is written as
-#: ``fit_<prefix>_<p>`` (attrs ``method``, ``ok``) and ``fit_<prefix>_<p>_err``
+#: ``fit_<prefix>_<p>`` (attrs FIT_ATTRS) and ``fit_<prefix>_<p>_err``
 FIT_FAMILIES: dict[str, tuple[tuple[str, ...], str]] = {
     "chicago": (("a", "b", "c", "d", "P0"), "Eq. chicagofit a(1 - b e^{-c f^2}) e^{-d f}"),
     "bessel": (("a1", "a2", "beta"), "Eq. besselfit with a0 = 2"),
@@ -114,11 +114,15 @@ FIT_FAMILIES: dict[str, tuple[tuple[str, ...], str]] = {
 }
 
 
+#: how a fit went, on each fitted value: how it was fitted, usable (1/0), good/misfit/ok/failed, chi^2/dof, why
+FIT_ATTRS = ("method", "ok", "quality", "chi2_dof", "message")
+
+
 def _fit_names(prefix: str) -> tuple[Name, ...]:
     params, long = FIT_FAMILIES[prefix]
     out = []
     for p in params:
-        out.append(Name(f"fit_{prefix}_{p}", (), f"{long}: parameter {p}", extra=("method", "ok")))
+        out.append(Name(f"fit_{prefix}_{p}", (), f"{long}: parameter {p}", extra=FIT_ATTRS))
         out.append(Name(f"fit_{prefix}_{p}_err", (), f"{long}: standard error of {p}"))
     return tuple(out)
 
@@ -185,16 +189,21 @@ SOLUTION: tuple[Group, ...] = (
              extra=("symmetry", "density_scale", "x_tail", "tail_slope", "bandwidth_x", "bandwidth_theta", "n_eff",
                     "x_max", "period")),
     )),
-    Group("Fits", "The paper's fits, each parameter with its standard error; `method` says how it was fitted "
-          "and `ok` whether it converged (NaN where it did not).", (
+    Group("Fits", "The paper's fits, each parameter with its standard error.  On each value: `method` (how it "
+          "was fitted), `chi2_dof` (chi^2 per degree of freedom against the Monte Carlo sigmas; NaN for the "
+          "unweighted power-law and Psi fits), `quality` (`good`: chi2/dof <= 1 + 5 sqrt(2/dof); `misfit`: "
+          "beyond, the law does not describe the data within its errors; `ok`: an unweighted fit that "
+          "converged; `failed`: not converged within its cost bound, too few samples, or degenerate, i.e. two "
+          "parameters correlated within 1e-6 of +-1), `ok` (1 unless failed) and `message` (why).  A failed "
+          "fit's values are as the optimiser left them (NaN where no fit ran): not to be used.", (
         *_fit_names("chicago"),
         _coord("chicago_param", "Chicago-fit parameter", grid="a, b, c, d"),
         _coord("chicago_param2", "Chicago-fit parameter", grid="a, b, c, d"),
         Name("chicago_cov", ("chicago_param", "chicago_param2"), "covariance of the Chicago-fit parameters"),
-        Name("fit_tail_decay", (), "exponential tail decay of P_f", extra=("method",),
+        Name("fit_tail_decay", (), "exponential tail decay of P_f", extra=FIT_ATTRS,
              note="count-weighted log-linear fit over 1.5 < f < 4"),
         Name("fit_tail_decay_err", (), "standard error of the tail decay"),
-        Name("fit_powerlaw_alpha", (), "power law of P_f below f = 1", extra=("method",),
+        Name("fit_powerlaw_alpha", (), "power law of P_f below f = 1", extra=FIT_ATTRS,
              note="log-log slope over 0.2 < f < 0.9"),
         Name("fit_powerlaw_alpha_err", (), "standard error of the power law"),
         *_fit_names("bessel"),
