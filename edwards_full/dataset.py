@@ -23,7 +23,7 @@ from . import observables as ob
 from . import provenance
 from .fabric import angle_density
 from .scene import Symmetry
-from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, entry, has_entry, variable
+from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, binned, entry, has_entry, variable
 from .statics import conditional_force_pdf, psi_bar
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -41,6 +41,14 @@ def _centers(edges: np.ndarray) -> np.ndarray:
     return 0.5 * (edges[1:] + edges[:-1])
 
 
+def theta_edges(scene: "Scene") -> np.ndarray:
+    """Bin edges of the collapsed angle law P_theta on the scene's reduced domain, shape (N_THETA_BINS + 1,)."""
+    sym = scene.symmetry()
+    if sym.level == "isotropic":
+        sym = Symmetry("reflect")
+    return np.linspace(0.0, sym.period, N_THETA_BINS + 1)
+
+
 def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.ndarray]:
     """Collapsed angle law of the output grains on the reduced domain, relative to the target (1 = exact).
 
@@ -48,6 +56,7 @@ def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.nda
     -------
     centres : ndarray, shape (N_THETA_BINS,)
     ratio : ndarray, shape (N_THETA_BINS,)
+        On :func:`theta_edges`.
     """
     sym = scene.symmetry()
     if sym.level == "isotropic":
@@ -105,17 +114,17 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
     t_rep = np.repeat(o.sample.t.ravel(), 4)
-    return {"f": variable("f", _centers(GRIDS["f_edges"])), "P_f": variable("P_f", P_f),
-            "fx": variable("fx", _centers(GRIDS["fx_edges"])), "P_fx": variable("P_fx", P_fx),
+    return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f),
+            **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),
             "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample))}
 
 
 def _loads(o: _Observed) -> dict[str, xr.Variable]:
     P_w, mean_w = o.pdf_w
-    return {"rotation": variable("rotation", GRIDS["rotation"]), "w": variable("w", _centers(GRIDS["w_edges"])),
+    return {"rotation": variable("rotation", GRIDS["rotation"]), **binned("w", GRIDS["w_edges"]),
             "P_w": variable("P_w", P_w), "mean_w": variable("mean_w", mean_w),
-            "s_st": variable("s_st", _centers(GRIDS["s_st_edges"])), "t": variable("t", _centers(GRIDS["t_edges"])),
+            **binned("s_st", GRIDS["s_st_edges"]), **binned("t", GRIDS["t_edges"]),
             "P_st": variable("P_st", o.pdf_st)}
 
 
@@ -125,13 +134,13 @@ def _grain_factor(o: _Observed) -> dict[str, xr.Variable]:
     C_F, mean_F1 = conditional_force_pdf(o.sol.solver.statics, GRIDS["s_c"], GRIDS["F1_edges"], o.bank_weights)
     return {"s": variable("s", s), "Psi_bar": variable("Psi_bar", psi),
             "Psi_bar_density": variable("Psi_bar_density", psi / norm if norm > 0 else psi),
-            "s_c": variable("s_c", GRIDS["s_c"]), "F1": variable("F1", _centers(GRIDS["F1_edges"])),
+            "s_c": variable("s_c", GRIDS["s_c"]), **binned("F1", GRIDS["F1_edges"]),
             "C_F": variable("C_F", C_F), "mean_F_given_s": variable("mean_F_given_s", mean_F1)}
 
 
 def _fabric(o: _Observed) -> dict[str, xr.Variable]:
     th_c, p_th = theta_law(o.sample, o.scene)
-    return {"theta_red": variable("theta_red", th_c), "P_theta": variable("P_theta", p_th)}
+    return {**binned("theta_red", theta_edges(o.scene), th_c), "P_theta": variable("P_theta", p_th)}
 
 
 def _law(o: _Observed) -> dict[str, xr.Variable]:

@@ -477,7 +477,11 @@ def _local_linear_kernel(m: int, n_x: int, dx: float, h: float) -> np.ndarray:
 
 def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):
     """Reference: scikit-learn KernelDensity on the reflected / wrapped sample, on the grid."""
-    from sklearn.neighbors import KernelDensity
+    try:
+        from sklearn.neighbors import KernelDensity
+    except ImportError:
+        raise ImportError("the exact (reference) density path needs scikit-learn: "
+                          "pip install 'edwards_full[exact]'") from None
 
     xc = 0.5 * (x_edges[1:] + x_edges[:-1])
     if th is None:

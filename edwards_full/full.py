@@ -28,6 +28,8 @@ weights grow along the largest t) and reported.
 """
 from __future__ import annotations
 
+import importlib.util
+
 import warnings
 from dataclasses import dataclass, replace
 
@@ -126,6 +128,10 @@ class FullSolver(Solver):
              lambda scene, cfg: f"model {cfg.model!r} is smaller than this scene's symmetry allows "
                                 f"({scene.symmetry().level!r}); it would impose a symmetry the scene lacks"),
         RESCALE_NEEDS_ISOTROPIC_STRESS,
+        Rule(lambda scene, cfg: cfg.density_path != "exact" or importlib.util.find_spec("sklearn") is not None,
+             lambda scene, cfg: "density_path='exact' (the reference KDE) needs scikit-learn, which is not "
+                                "installed: pip install 'edwards_full[exact]' (the default 'binned' path needs "
+                                "nothing more)"),
     )
     candidate_loads = True
     supports_extrapolation = True

@@ -21,7 +21,7 @@ import xarray as xr
 from .density import DensityEstimate
 from .errors import NotASolutionError
 from .scene import Scene, Symmetry
-from .schema import required_attrs, required_variables, variable
+from .schema import binned, required_attrs, required_variables, variable
 from .solver import METHODS, SolutionLaw
 
 __all__ = ["write", "read", "density_from_dataset", "NotASolutionError",
@@ -99,8 +99,8 @@ def read(path: str | os.PathLike) -> xr.Dataset:
 def density_variables(dens: DensityEstimate) -> dict[str, xr.Variable]:
     """The solution file's variables of a law: coordinates ``x_grid``, ``theta_grid`` and ``log_P_Ftheta``."""
     return {
-        "x_grid": variable("x_grid", dens.x_centers),
-        "theta_grid": variable("theta_grid", dens.theta_centers),
+        **binned("x_grid", dens.x_edges, dens.x_centers),
+        **binned("theta_grid", dens.theta_edges, dens.theta_centers),
         "log_P_Ftheta": variable("log_P_Ftheta", dens.log_cond, symmetry=dens.symmetry.level,
                                  density_scale=dens.scale, x_tail=dens.x_tail, tail_slope=dens.tail_slope,
                                  bandwidth_x=dens.bandwidth[0], bandwidth_theta=dens.bandwidth[1], n_eff=dens.n_eff,

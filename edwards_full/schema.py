@@ -17,13 +17,14 @@ change.  CF-style: every variable has ``long_name`` and ``units`` ("1" for dimen
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 import numpy as np
 import xarray as xr
 
 __all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "FILES", "GRIDS", "entry", "has_entry", "variable",
+           "binned", "BOUNDS_DIM", "IN_FORCE", "PER_FORCE", "IN_GRAINS", "FIT_ATTRS",
            "required_variables", "required_attrs", "format_markdown", "FIT_FAMILIES", "RESIDUAL_NORM"]
 
 
@@ -47,6 +48,9 @@ class Name:
         A name other tools rely on: it never changes.
     note : str
         What the documentation adds to ``long_name`` (when it is written, how it is estimated).
+    bounds : bool
+        A coordinate of bin centres: its bin edges are written beside it as ``<name>_bounds``
+        (dims ``(<name>, nv)``, CF cell boundaries), named by its ``bounds`` attribute.
     """
 
     name: str
@@ -59,6 +63,7 @@ class Name:
     coord: bool = False
     required: bool = False
     note: str = ""
+    bounds: bool = False
 
 
 @dataclass(frozen=True)
@@ -81,8 +86,29 @@ class Group:
     attrs: tuple[Attr, ...] = ()
 
 
-def _coord(name, long_name, units="1", grid="", required=False, **kw) -> Name:
-    return Name(name, (name,), long_name, units, grid=grid, coord=True, required=required, **kw)
+def _coord(name, long_name, units="1", grid="", required=False, bounds=False, **kw) -> Name:
+    extra = tuple(kw.pop("extra", ())) + (("bounds",) if bounds else ())
+    return Name(name, (name,), long_name, units, grid=grid, coord=True, required=required, bounds=bounds,
+                extra=extra, **kw)
+
+
+# -- units (CF / UDUNITS): everything the solver computes is dimensionless --------------------------------
+# The solver has no physical force unit: the scene's stress sets the scale.  Neither 'force' nor 'grains'
+# is a UDUNITS unit, so such quantities are "1" with a comment saying what they are measured in.
+#: a force or load in the scene's units
+IN_FORCE = {"units": "1", "attrs": {"comment": "a force in the scene's load units (Scene.stress sets <w_x> and "
+                                               "<w_y>; the paper's scene has <w_x> + <w_y> = 1): dimensionless"}}
+#: per unit force in the scene's units
+PER_FORCE = {"units": "1", "attrs": {"comment": "per unit force in the scene's load units (Scene.stress sets "
+                                                "the scale; see mean_F): dimensionless"}}
+#: a sum of grain weights
+IN_GRAINS = {"units": "1", "attrs": {"comment": "a sum of grain weights: every grain carries weight 1 (shared by "
+                                                "its candidate loads), so this counts grains"}}
+
+
+def _norm(text: str) -> dict:
+    """A dimensionless quantity normalised as ``text`` says (its comment)."""
+    return {"attrs": {"comment": text}}
 
 
 # -- grids of a solution's observables (fixed: files from different runs compare bin by bin) ----------
@@ -139,28 +165,51 @@ _PROVENANCE = (
     Attr("references", "the paper: P. T. Metzger, Phys. Rev. E 70, 051303 (2004), doi:10.1103/PhysRevE.70.051303"),
 )
 
+#: the dimension of a bounds variable's two edges (CF cell boundaries)
+BOUNDS_DIM = "nv"
+
+
+def _bounds_entry(n: Name) -> Name:
+    return Name(f"{n.name}_bounds", (n.name, BOUNDS_DIM), f"bin edges of {n.name} (lower, upper)", n.units,
+                coord=True, grid=f"the edges of the bins of {n.name} (CF bounds)")
+
+
+def _with_bounds(groups: tuple[Group, ...]) -> tuple[Group, ...]:
+    """Each binned coordinate followed by its ``<name>_bounds`` entry."""
+    out = []
+    for g in groups:
+        names: list[Name] = []
+        for n in g.names:
+            names += [n, _bounds_entry(n)] if n.bounds else [n]
+        out.append(replace(g, names=tuple(names)))
+    return tuple(out)
+
+
 # -- the solution file ----------------------------------------------------------------------------------
-SOLUTION: tuple[Group, ...] = (
+SOLUTION: tuple[Group, ...] = _with_bounds((
     Group("Forces", "The contact-force laws of the solution's pooled grains (at most 8 candidates per grain, "
           "resampled systematically with the seed [seed, 8]: unbiased).", (
         _coord("f", "normalised contact force magnitude f = F/<F>", grid="centres of 200 bins on [0, 8]",
-               required=True),
+               required=True, bounds=True, **_norm("F/<F>, <F> the global attribute mean_F")),
         Name("P_f", ("f",), "PDF of f", attrs={"estimator": "reflection KDE, Kish-Scott bandwidth"}, required=True,
              note="integrates to 1 over the grid"),
         _coord("fx", "normalised Cartesian force component f_x = |F_x|/<|F_x|>", grid="centres of 200 bins on [0, 8]",
-               required=True),
+               required=True, bounds=True, **_norm("|F_x|/<|F_x|>, <|F_x|> the global attribute mean_Fx")),
         Name("P_fx", ("fx",), "PDF of f_x", required=True),
-        Name("mean_F_t1", (), "<F/t> over the solution's contacts: <F> at t = 1 (paper: 0.39)", "force"),
+        Name("mean_F_t1", (), "<F/t> over the solution's contacts: <F> at t = 1 (paper: 0.39)", **IN_FORCE),
         Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics"),
     )),
     Group("Loads", "Loads per grain, on the axes and on rotated axes.", (
         _coord("rotation", "axis rotation", "radian", grid="0, pi/6, pi/4", required=True),
-        _coord("w", "normalised Cartesian load w/<w>", grid="centres of 200 bins on [0, 5]", required=True),
+        _coord("w", "normalised Cartesian load w/<w>", grid="centres of 200 bins on [0, 5]", required=True,
+               bounds=True, **_norm("w/<w> on each rotated axis, <w> the variable mean_w at that rotation")),
         Name("P_w", ("rotation", "w"), "PDF of the normalised load per grain, per rotation",
              attrs={"estimator": "weighted histogram of x' and y' loads pooled"}, required=True),
-        Name("mean_w", ("rotation",), "mean load per grain on the rotated axes", "force"),
-        _coord("s_st", "load anisotropy s (bin centres of P_st)", grid="centres of 40 bins on [-1, 1]"),
-        _coord("t", "normalised load trace t/<t>", grid="centres of 100 bins on [0, 5]"),
+        Name("mean_w", ("rotation",), "mean load per grain on the rotated axes", **IN_FORCE),
+        _coord("s_st", "load anisotropy s (bin centres of P_st)", grid="centres of 40 bins on [-1, 1]", bounds=True,
+               **_norm("s = (w_x - w_y)/(w_x + w_y)")),
+        _coord("t", "normalised load trace t/<t>", grid="centres of 100 bins on [0, 5]", bounds=True,
+               **_norm("t/<t>, t = w_x + w_y the trace of a grain's load (not time), <t> the scene's")),
         Name("P_st", ("s_st", "t"), "joint PDF of s and t/<t>"),
     )),
     Group("Grain factor", "From the solver's grains (exact protocol) or its bank of attempted angles weighted "
@@ -170,19 +219,20 @@ SOLUTION: tuple[Group, ...] = (
         Name("Psi_bar_density", ("s",), "grain factor normalised to unit integral",
              note="the paper's Gaussian is fitted to this"),
         _coord("s_c", "load anisotropy s of C_F", grid="37 points on [-0.9, 0.9]"),
-        _coord("F1", "contact force at t = 1", "force", grid="centres of 100 bins on [0, 2]"),
-        Name("C_F", ("s_c", "F1"), "conditional force PDF C_F(F | s, t = 1)", "1/force"),
-        Name("mean_F_given_s", ("s_c",), "<F | s, t = 1>", "force"),
+        _coord("F1", "contact force at t = 1", grid="centres of 100 bins on [0, 2]", bounds=True, **IN_FORCE),
+        Name("C_F", ("s_c", "F1"), "conditional force PDF C_F(F | s, t = 1)", **PER_FORCE),
+        Name("mean_F_given_s", ("s_c",), "<F | s, t = 1>", **IN_FORCE),
     )),
     Group("Fabric", "The output grains' angles against the scene's fabric.", (
-        _coord("theta_red", "reduced contact angle", "radian",
+        _coord("theta_red", "reduced contact angle", "radian", bounds=True,
                grid=f"centres of {N_THETA_BINS} bins on the scene's reduced domain ([0, pi/2] for an isotropic scene)"),
         Name("P_theta", ("theta_red",), "collapsed angle law of the output grains over the target (1 = exact)"),
     )),
     Group("The law", "The solution's P(F | theta) itself, for tools that recompute Upsilon from it "
           "(`edwards_full.io.density_from_dataset` rebuilds it).", (
-        _coord("x_grid", "x = F / density_scale", grid="bin centres of the solver's density grid (GridSpec)"),
-        _coord("theta_grid", "reduced contact angle of the density grid", "radian",
+        _coord("x_grid", "x = F / density_scale", grid="bin centres of the solver's density grid (GridSpec)",
+               bounds=True, **_norm("F/density_scale, density_scale an attribute of log_P_Ftheta")),
+        _coord("theta_grid", "reduced contact angle of the density grid", "radian", bounds=True,
                grid="bin centres of the solver's density grid over its symmetry's period"),
         Name("log_P_Ftheta", ("theta_grid", "x_grid"),
              "log of the conditional density p(x | theta) of x = F/density_scale",
@@ -222,10 +272,10 @@ SOLUTION: tuple[Group, ...] = (
         Name("ess", ("iteration",), "mean per-grain effective sample size fraction of the weights", required=True,
              note="1 where no weights are used (the MSTE)"),
         Name("ess_global", ("iteration",), "Kish effective sample size fraction of all candidate weights"),
-        Name("lambda_x", ("iteration",), "Lagrange multiplier lambda_x", "1/force"),
-        Name("lambda_y", ("iteration",), "Lagrange multiplier lambda_y", "1/force"),
-        Name("mean_w_x", ("iteration",), "mean load w_x per grain", "force"),
-        Name("mean_w_y", ("iteration",), "mean load w_y per grain", "force"),
+        Name("lambda_x", ("iteration",), "Lagrange multiplier lambda_x", **PER_FORCE),
+        Name("lambda_y", ("iteration",), "Lagrange multiplier lambda_y", **PER_FORCE),
+        Name("mean_w_x", ("iteration",), "mean load w_x per grain", **IN_FORCE),
+        Name("mean_w_y", ("iteration",), "mean load w_y per grain", **IN_FORCE),
         Name("wall_time", ("iteration",), "cumulative wall time", "s", required=True),
         Name("growth", ("iteration",), "flat rescale factor of the loads this iteration",
              note="under a flat rescale"),
@@ -272,7 +322,7 @@ SOLUTION: tuple[Group, ...] = (
         Attr("k", "full solver: candidate loads per grain"),
         Attr("proposal", "full solver: the proposal of the candidates' t"),
     )),
-)
+))
 
 # -- the checkpoint -------------------------------------------------------------------------------------
 CHECKPOINT: tuple[Group, ...] = (
@@ -297,30 +347,33 @@ CHECKPOINT: tuple[Group, ...] = (
 
 # -- the sample file ------------------------------------------------------------------------------------
 _PAIR_SUM = " per separation bin (symmetrised over the pair order)"
-SAMPLE: tuple[Group, ...] = (
+SAMPLE: tuple[Group, ...] = _with_bounds((
     Group("pst", "`--stat pst`: P_st on a fine grid.", (
-        _coord("pst_s", "load anisotropy s (bin centres)", grid="centres of 200 bins on [-1, 1]"),
-        _coord("pst_t", "normalised load trace t/<t> (bin centres)", grid="centres of 200 bins on [0, 6]"),
-        Name("pst_weight", ("pst_s", "pst_t"), "sum of candidate weights per (s, t/<t>) bin", "grains"),
-        Name("pst_outside", (), "weight beyond the P_st grid (t/<t> > 6)", "grains"),
+        _coord("pst_s", "load anisotropy s (bin centres)", grid="centres of 200 bins on [-1, 1]", bounds=True),
+        _coord("pst_t", "normalised load trace t/<t> (bin centres)", grid="centres of 200 bins on [0, 6]",
+               bounds=True, **_norm("t/<t>, <t> the global attribute t_norm (not time)")),
+        Name("pst_weight", ("pst_s", "pst_t"), "sum of candidate weights per (s, t/<t>) bin", **IN_GRAINS),
+        Name("pst_outside", (), "weight beyond the P_st grid (t/<t> > 6)", **IN_GRAINS),
         Name("P_st_fine", ("pst_s", "pst_t"), "joint PDF of s and t/<t> (normalised over all grains)",
              extra=("t_norm",)),
     )),
     Group("pair", "`--stat pair`: the forces on two contacts of one grain against their angular separation.", (
         _coord("pair_sep", "angular separation of two contacts of one grain, folded to [0, pi]", "radian",
-               grid="centres of 45 bins of 4 degrees on [0, pi]"),
-        _coord("pair_f1", "f = F/<F> of the first contact of the pair", grid="centres of 50 bins on [0, 5]"),
-        _coord("pair_f2", "f = F/<F> of the second contact of the pair", grid="centres of 50 bins on [0, 5]"),
+               grid="centres of 45 bins of 4 degrees on [0, pi]", bounds=True),
+        _coord("pair_f1", "f = F/<F> of the first contact of the pair", grid="centres of 50 bins on [0, 5]",
+               bounds=True, **_norm("F/<F>, <F> the global attribute F_norm")),
+        _coord("pair_f2", "f = F/<F> of the second contact of the pair", grid="centres of 50 bins on [0, 5]",
+               bounds=True, **_norm("F/<F>, <F> the global attribute F_norm")),
         Name("pair_hist", ("pair_sep", "pair_f1", "pair_f2"),
              "weight of contact pairs per (separation, f1, f2) bin, symmetrised over the pair order "
-             "(each grain's 6 pairs carry its weight / 6)", "grains"),
-        Name("pair_hist_outside", (), "pair weight with f1 or f2 beyond the grid (f > 5)", "grains"),
-        Name("pair_sum_w", ("pair_sep",), "sum of pair weights w" + _PAIR_SUM, "grains"),
-        Name("pair_sum_wf1", ("pair_sep",), "sum of w f1" + _PAIR_SUM, "grains"),
-        Name("pair_sum_wf2", ("pair_sep",), "sum of w f2" + _PAIR_SUM, "grains"),
-        Name("pair_sum_wf1f1", ("pair_sep",), "sum of w f1^2" + _PAIR_SUM, "grains"),
-        Name("pair_sum_wf2f2", ("pair_sep",), "sum of w f2^2" + _PAIR_SUM, "grains"),
-        Name("pair_sum_wf1f2", ("pair_sep",), "sum of w f1 f2" + _PAIR_SUM, "grains"),
+             "(each grain's 6 pairs carry its weight / 6)", **IN_GRAINS),
+        Name("pair_hist_outside", (), "pair weight with f1 or f2 beyond the grid (f > 5)", **IN_GRAINS),
+        Name("pair_sum_w", ("pair_sep",), "sum of pair weights w" + _PAIR_SUM, **IN_GRAINS),
+        Name("pair_sum_wf1", ("pair_sep",), "sum of w f1" + _PAIR_SUM, **IN_GRAINS),
+        Name("pair_sum_wf2", ("pair_sep",), "sum of w f2" + _PAIR_SUM, **IN_GRAINS),
+        Name("pair_sum_wf1f1", ("pair_sep",), "sum of w f1^2" + _PAIR_SUM, **IN_GRAINS),
+        Name("pair_sum_wf2f2", ("pair_sep",), "sum of w f2^2" + _PAIR_SUM, **IN_GRAINS),
+        Name("pair_sum_wf1f2", ("pair_sep",), "sum of w f1 f2" + _PAIR_SUM, **IN_GRAINS),
         Name("pair_mean_f", ("pair_sep",), "<f> of contacts at this separation"),
         Name("pair_var_f", ("pair_sep",), "variance of f at this separation"),
         Name("pair_corr", ("pair_sep",), "force-force correlation coefficient of two contacts of one grain "
@@ -331,15 +384,16 @@ SAMPLE: tuple[Group, ...] = (
              extra=("in_units_of_pi", "all_sign_changes")),
     )),
     Group("upsilon", "`--stat upsilon`: P(log Upsilon | s, t).", (
-        _coord("ups_s", "load anisotropy s (bins of 0.1)", grid="centres of 20 bins on [-1, 1]"),
-        _coord("ups_t", "normalised load trace t/<t> (bins of 0.25)", grid="centres of 24 bins on [0, 6]"),
+        _coord("ups_s", "load anisotropy s (bins of 0.1)", grid="centres of 20 bins on [-1, 1]", bounds=True),
+        _coord("ups_t", "normalised load trace t/<t> (bins of 0.25)", grid="centres of 24 bins on [0, 6]",
+               bounds=True, **_norm("t/<t>, <t> the global attribute t_norm (not time)")),
         _coord("log_upsilon", "log Upsilon = 0.5 sum_beta log P(F_beta | theta_beta) of a candidate load",
                attrs={"note": "P in inverse force units of the solution's law"},
-               grid="centres of 160 bins on [-30, 2]"),
-        Name("upsilon_weight", ("ups_s", "ups_t", "log_upsilon"), "sum of candidate weights per bin", "grains"),
-        Name("upsilon_below", ("ups_s", "ups_t"), "weight with log Upsilon below the grid", "grains"),
-        Name("upsilon_above", ("ups_s", "ups_t"), "weight with log Upsilon above the grid", "grains"),
-        Name("upsilon_outside", (), "weight beyond the (s, t/<t>) grid (t/<t> > 6)", "grains"),
+               grid="centres of 160 bins on [-30, 2]", bounds=True),
+        Name("upsilon_weight", ("ups_s", "ups_t", "log_upsilon"), "sum of candidate weights per bin", **IN_GRAINS),
+        Name("upsilon_below", ("ups_s", "ups_t"), "weight with log Upsilon below the grid", **IN_GRAINS),
+        Name("upsilon_above", ("ups_s", "ups_t"), "weight with log Upsilon above the grid", **IN_GRAINS),
+        Name("upsilon_outside", (), "weight beyond the (s, t/<t>) grid (t/<t> > 6)", **IN_GRAINS),
         Name("P_log_upsilon", ("ups_s", "ups_t", "log_upsilon"),
              "conditional PDF P(log Upsilon | s, t/<t>) (NaN where a cell is empty)"),
         Name("mean_log_upsilon", ("ups_s", "ups_t"), "<log Upsilon | s, t/<t>>"),
@@ -366,7 +420,7 @@ SAMPLE: tuple[Group, ...] = (
         Attr("source_config", "the solution's settings (JSON)"),
         Attr("source_solution", "path of the solution file (the command line)"),
     )),
-)
+))
 
 FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE}
 _ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample") for g in FILES[f] for n in g.names}
@@ -393,7 +447,28 @@ def variable(name: str, data, fmt: Mapping[str, Any] | None = None, **attrs) -> 
     """
     e = entry(name)
     long_name = e.long_name.format(**fmt) if fmt else e.long_name
-    return xr.Variable(e.dims, np.asarray(data), attrs={"long_name": long_name, "units": e.units, **e.attrs, **attrs})
+    # CF: no fill value on a coordinate (xarray would give every float one)
+    encoding = {"_FillValue": None} if e.coord else {}
+    return xr.Variable(e.dims, np.asarray(data), attrs={"long_name": long_name, "units": e.units, **e.attrs, **attrs},
+                       encoding=encoding)
+
+
+def binned(name: str, edges, centres=None, **attrs) -> dict[str, xr.Variable]:
+    """The coordinate ``name`` of bin centres and its CF bounds variable ``<name>_bounds`` (the edges).
+
+    Parameters
+    ----------
+    edges : array_like, shape (n + 1,)
+    centres : array_like, shape (n,), optional
+        Default: the midpoints of ``edges``.
+    """
+    edges = np.asarray(edges, float)
+    centres = 0.5 * (edges[1:] + edges[:-1]) if centres is None else np.asarray(centres, float)
+    if not entry(name).bounds or centres.shape != (edges.size - 1,):
+        raise ValueError(f"{name}: not a binned coordinate of the table, or {centres.size} centres for "
+                         f"{edges.size} edges")
+    return {name: variable(name, centres, bounds=f"{name}_bounds", **attrs),
+            f"{name}_bounds": variable(f"{name}_bounds", np.column_stack([edges[:-1], edges[1:]]))}
 
 
 def required_variables(file: str = "solution") -> tuple[str, ...]:
@@ -423,9 +498,18 @@ def format_markdown() -> str:
     out = ["# File format", "",
            "<!-- generated by `python docs/generate.py` from edwards_full/schema.py: "
            "edit that table, not this file (tests/test_schema.py compares them) -->", "",
-           "Every variable has `long_name` and `units` (\"1\" for dimensionless), CF-style.  **Bold** names are "
+           "Every variable has `long_name` and `units` (\"1\" for dimensionless), CF-1.8.  **Bold** names are "
            "required: other tools read them, and they never change.  `{lag}` in a long_name is filled from "
-           "the settings.", ""]
+           "the settings.", "",
+           "Conventions: every quantity is dimensionless (`units = \"1\"`; angles `radian`, wall time `s`): the "
+           "solver has no physical force unit, so a force is in the scene's load units and its `comment` says "
+           "so, and a normalised quantity's `comment` names what it is divided by.  Every coordinate of bin "
+           "centres has its bin edges in `<name>_bounds` (dims `(<name>, nv)`, named by its `bounds` "
+           "attribute, CF cell boundaries).  Coordinates carry no `_FillValue`.  No coordinate is a space or "
+           "time axis, so none has an `axis` or `standard_name` (CF reserves `axis` for X, Y, Z, T): `t` is "
+           "the load trace, not time (its `comment` says so), and `ds.cf.axes` of cf-xarray is empty.  A "
+           "name-guessing tool (cf-xarray's `guess_coord_axis`) would still take `t` for time: do not run "
+           "one on these files.", ""]
     for file, groups in FILES.items():
         title, intro = _FILE_INTRO[file]
         out += [f"## {title}", "", intro, ""]

@@ -21,6 +21,7 @@ import xarray as xr
 
 from edwards_full import Scene, SolverConfig, solve
 from edwards_full.fixedpoint import l1_distance, pf_histogram
+from edwards_full.provenance import command_line
 
 EDGES = np.linspace(0.0, 8.0, 161)
 
@@ -64,10 +65,37 @@ def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", str
     data["P_f0_seed_sd"] = (("k",), np.std(out["P_f0"], axis=1, ddof=1))
     data["tail_decay_seed_sd"] = (("k",), np.std(out["tail_decay"], axis=1, ddof=1))
     ds = xr.Dataset(data, coords={"k": ks, "seed": seeds, "f": 0.5 * (EDGES[1:] + EDGES[:-1])})
-    ds.attrs.update(title="bias in k of the full solver (paper's scene)", n_grains=n, weights=weights,
-                    stratify=int(stratify),
-                    source="studies/k_bias.py", pf_grid="histogram of f = F/<F>, bins of 0.05 on [0, 8]")
+    ds.attrs.update(n_grains=n, weights=weights, stratify=int(stratify),
+                    pf_grid="histogram of f = F/<F>, bins of 0.05 on [0, 8]")
     return ds
+
+
+#: every name of the file: (long_name, units[, comment]) (studies.conventions)
+DESCRIBE = {
+    "k": ("candidate loads per grain of the full solver", "1"),
+    "seed": ("root seed of the solve", "1"),
+    "f": ("normalised contact force magnitude f = F/<F>", "1", "F/<F>, <F> the solution's mean_F"),
+    "P_f0": ("P_f of the solution file at its first bin (f = 0.02)", "1"),
+    "tail_decay": ("exponential tail decay of P_f (the solution's fit_tail_decay)", "1"),
+    "ess": ("mean per-grain effective sample size fraction, last 4 iterations", "1"),
+    "ess_global": ("Kish effective sample size fraction of all candidate weights, last 4 iterations", "1"),
+    "seconds": ("wall time of the solve", "s"),
+    "iterations": ("fixed-point iterations run", "1"),
+    "converged": ("1 if the solve converged, else 0", "1"),
+    "L1_to_largest_k": ("L1 distance of P_f to that of the largest k, same seed", "1"),
+    "P_f": ("PDF of f: histogram of the pooled grains' contacts", "1"),
+    "L1_seed_to_seed": ("mean L1 distance of P_f between seeds at this k", "1"),
+    "P_f0_seed_sd": ("sample standard deviation of P_f0 over seeds", "1"),
+    "tail_decay_seed_sd": ("sample standard deviation of tail_decay over seeds", "1"),
+}
+
+
+def conventions(ds: xr.Dataset, made_by: str) -> xr.Dataset:
+    """The file with the solution files' conventions (CF attributes, bounds of f, provenance)."""
+    from .conventions import finish
+
+    return finish(ds, title="bias in k of the full solver (paper's scene)", made_by=made_by,
+                  study="studies/k_bias.py", describe=DESCRIBE, bins={"f": EDGES})
 
 
 def markdown(ds: xr.Dataset) -> str:
@@ -102,7 +130,7 @@ def main(argv=None) -> int:
     ds = run(ks, n, list(range(1, max(args.seeds, 2) + 1)), args.weights, args.stratify,
              progress=lambda m: print(m, file=sys.stderr, flush=True))
     ds.attrs["wall_seconds"] = time.perf_counter() - t0
-    ds.attrs["command"] = "python -m studies.k_bias " + " ".join(sys.argv[1:] if argv is None else argv)
+    ds = conventions(ds, command_line(sys.argv[1:] if argv is None else argv, prog="python -m studies.k_bias"))
     ds.to_netcdf(args.out)
     md = markdown(ds)
     if args.markdown:

@@ -17,7 +17,23 @@ import time
 import numpy as np
 import xarray as xr
 
+from edwards_full.provenance import command_line
 from edwards_full.sampling import sample
+
+
+def conventions(ds: xr.Dataset, made_by: str) -> xr.Dataset:
+    """The file with the solution files' conventions (CF attributes, bounds of pair_sep, provenance)."""
+    from edwards_full.sampling.statistics import PAIR_SEP
+
+    from .conventions import finish
+
+    describe = {"pair_sep": ("angular separation of two contacts of one grain, folded to [0, pi]", "radian")}
+    for name in ds.data_vars:
+        which = name[len("pair_corr_"):].replace("_", "-")
+        describe[name] = (f"force-force correlation coefficient of two contacts of one grain, {which} solution",
+                          "1")
+    return finish(ds, title="force-force correlation against angular separation", made_by=made_by,
+                  study="studies/pair_correlation.py", describe=describe, bins={"pair_sep": PAIR_SEP})
 
 
 def main(argv=None) -> int:
@@ -39,15 +55,14 @@ def main(argv=None) -> int:
     for label, path in (("full", args.full), ("msa-1", args.msa)):
         runs[label] = sample(path, args.grains, seed=args.seed, stats=("pair",))
     sep = runs["full"].pair_sep.values
-    ds = xr.Dataset({f"pair_corr_{k.replace('-', '_')}": (("pair_sep",), v.pair_corr.values,
-                                                          {"long_name": f"force-force correlation, {k} solution"})
-                     for k, v in runs.items()},
-                    coords={"pair_sep": ("pair_sep", sep, {"units": "radian"})},
-                    attrs={"title": "force-force correlation against angular separation",
-                           "n_grains": args.grains, "seed": args.seed, "source": "studies/pair_correlation.py",
+    ds = xr.Dataset({f"pair_corr_{k.replace('-', '_')}": (("pair_sep",), v.pair_corr.values) for k, v in runs.items()},
+                    coords={"pair_sep": ("pair_sep", sep)},
+                    attrs={"n_grains": args.grains, "seed": args.seed,
                            "crossover_in_units_of_pi": json.dumps(
                                {k: float(v.pair_crossover) / np.pi for k, v in runs.items()}),
                            "wall_seconds": time.perf_counter() - t0})
+    ds = conventions(ds, command_line(sys.argv[1:] if argv is None else argv,
+                                      prog="python -m studies.pair_correlation"))
     ds.to_netcdf(args.out)
     fig, ax = plt.subplots(figsize=(6, 4))
     for (label, run), style in zip(runs.items(), ("-", "--")):

@@ -56,6 +56,11 @@ def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     assert np.all(ds.L1_to_largest_k.sel(k=16).values == 0)
     assert np.all(ds.L1_seed_to_seed.values > 0)
     assert np.all(ds.converged.values == 1)
+    # the study's file keeps the solution files' conventions (CF, bounds, provenance: tests/cf_check.py)
+    from .cf_check import check_file
+
+    assert check_file(out, bins=["f"]) == []
+    assert ds.attrs["history"].endswith("python -m studies.k_bias --quick --out " + str(out))
 
 
 def test_proposal_invariance_study_flags_the_light_tail(tmp_path):

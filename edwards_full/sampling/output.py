@@ -6,6 +6,7 @@ from typing import TYPE_CHECKING, Any
 import xarray as xr
 
 from .. import provenance
+from ..schema import entry, has_entry
 from ..solver import solver_class
 from .chunks import Partial
 from .statistics import STATS
@@ -22,7 +23,8 @@ def to_dataset(acc: Partial, law: "Law", names, n_grains, chunk, seed, interrupt
     for name in names:
         sums = {k.split("/", 1)[1]: v for k, v in acc.arrays.items() if k.startswith(name + "/")}
         data.update(STATS[name].to_dataset(sums, acc.n_grains, law))
-    coords = {k: v for k, v in data.items() if k in {d for var in data.values() for d in var.dims}}
+    dims = {d for var in data.values() for d in var.dims}
+    coords = {k: v for k, v in data.items() if k in dims or (has_entry(k) and entry(k).coord)}  # (and bounds)
     data = {k: v for k, v in data.items() if k not in coords}
     src = law.source
     candidates = solver_class(law.method).candidate_loads

@@ -22,7 +22,7 @@ import xarray as xr
 
 from .. import kernels
 from ..population import GrainSample
-from ..schema import variable
+from ..schema import binned, variable
 
 if TYPE_CHECKING:  # pragma: no cover
     from .law import Law
@@ -143,7 +143,7 @@ def _pst_dataset(sums, n, law):
     w = sums["weight"].reshape(PST_S.size - 1, PST_T.size - 1)
     cell = (PST_S[1] - PST_S[0]) * (PST_T[1] - PST_T[0])
     dens = w / (n * cell) if n > 0 else np.full_like(w, np.nan)
-    return {"pst_s": variable("pst_s", _centers(PST_S)), "pst_t": variable("pst_t", _centers(PST_T)),
+    return {**binned("pst_s", PST_S), **binned("pst_t", PST_T),
             "pst_weight": variable("pst_weight", w), "pst_outside": variable("pst_outside", sums["outside"][0]),
             "P_st_fine": variable("P_st_fine", dens, t_norm=law.t_norm)}
 
@@ -194,8 +194,8 @@ def _pair_dataset(sums, n, law):
     first, allc = crossover_angle(sep, rho)
     ordered = sums["hist"].reshape(nb, nf, nf)
     hist = 0.5 * (ordered + np.swapaxes(ordered, 1, 2))
-    out = {"pair_sep": variable("pair_sep", sep), "pair_f1": variable("pair_f1", _centers(PAIR_F)),
-           "pair_f2": variable("pair_f2", _centers(PAIR_F)), "pair_hist": variable("pair_hist", hist),
+    out = {**binned("pair_sep", PAIR_SEP, sep), **binned("pair_f1", PAIR_F),
+           **binned("pair_f2", PAIR_F), "pair_hist": variable("pair_hist", hist),
            "pair_hist_outside": variable("pair_hist_outside", sums["hist_outside"][0])}
     for k in ("sum_w", "sum_wf1", "sum_wf2", "sum_wf1f1", "sum_wf2f2", "sum_wf1f2"):
         out[f"pair_{k}"] = variable(f"pair_{k}", sums[k])
@@ -259,8 +259,8 @@ def _ups_dataset(sums, n, law):
     with np.errstate(invalid="ignore", divide="ignore"):
         cond = np.where(cell_total[..., None] > 0, w / (cell_total[..., None] * dl), np.nan)
         mean = np.where(cell_total > 0, sums["sum_wlog"].reshape(ns, nt) / cell_total, np.nan)
-    return {"ups_s": variable("ups_s", _centers(UPS_S)), "ups_t": variable("ups_t", _centers(UPS_T)),
-            "log_upsilon": variable("log_upsilon", _centers(UPS_L)), "upsilon_weight": variable("upsilon_weight", w),
+    return {**binned("ups_s", UPS_S), **binned("ups_t", UPS_T),
+            **binned("log_upsilon", UPS_L), "upsilon_weight": variable("upsilon_weight", w),
             "upsilon_below": variable("upsilon_below", full[..., 0]),
             "upsilon_above": variable("upsilon_above", full[..., -1]),
             "upsilon_outside": variable("upsilon_outside", sums["outside"][0]),
