@@ -2,9 +2,10 @@
 
     edwards-full solve --method msa-1|msa-2|full --protocol exact|paper --grains N --seed S
                        --out FILE.nc [--scene SCENE.json] [--figures DIR] [--k K] [--start LAW|FILE.nc]
-                       [--checkpoint FILE.nc] [--resume FILE.nc] [--quiet]
+                       [--checkpoint FILE.nc] [--resume FILE.nc] [--format png|pdf|svg] [--dpi DPI] [--quiet]
     edwards-full scene --default
-    edwards-full main [--out DIR] [--grains N] [--seed S]
+    edwards-full main [--out DIR] [--grains N] [--seed S] [--format png|pdf|svg] [--dpi DPI]
+    edwards-full --version
     edwards-full sample SOLUTION.nc --grains N --seed S --stat NAME [--stat NAME ...] --out STATS.nc
 
 Bad arguments exit with status 2 and one line naming the problem, before any computation
@@ -121,8 +122,22 @@ def _config(args, method: str, scene):
     return config
 
 
+#: the figures' arguments (solve, main): format and resolution
+FIGURE_ARGS = (arg("--format", default="png", choices=["png", "pdf", "svg"], dest="fig_format",
+                   help="format of the figures (default png)"),
+               arg("--dpi", type=float, default=None, help="resolution of the figures (default 120)"))
+
+
+def _figure_options(args) -> dict:
+    """``fmt`` and ``dpi`` of the figures, checked before any work (one line, exit 2)."""
+    dpi = getattr(args, "dpi", None)
+    if dpi is not None and not (math.isfinite(dpi) and 10 <= dpi <= 2400):
+        raise UsageError(f"--dpi must be in [10, 2400], got {dpi:g}")
+    return {"fmt": getattr(args, "fig_format", "png"), "dpi": dpi}
+
+
 def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bool, start=None,
-               checkpoint=None, resume=None, label: str | None = None):
+               checkpoint=None, resume=None, label: str | None = None, figure_options: dict | None = None):
     """Solve, write the file (also when interrupted or failed), make figures; returns the Solution."""
     from .api import solve
 
@@ -150,7 +165,7 @@ def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bo
     if figures is not None:
         from .plots import plot_solution
 
-        plot_solution(sol.dataset, figures)
+        plot_solution(sol.dataset, figures, **(figure_options or {}))
     return sol
 
 
@@ -167,12 +182,14 @@ def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bo
          arg("--start", default=None, help="start law (exponential, uniform, half-normal) or a solution .nc"),
          arg("--checkpoint", default=None, help="write a resumable checkpoint here every 5 iterations"),
          arg("--resume", default=None, help="resume from this checkpoint"),
+         *FIGURE_ARGS,
          arg("--quiet", action="store_true"))
 def _cmd_solve(args) -> int:
     from .io import check_writable, read
 
     scene = _load_scene(args.scene, args.protocol)
     cfg = _config(args, args.method, scene)
+    figure_options = _figure_options(args)
     if args.seed < 0:
         raise UsageError(f"--seed must be >= 0, got {args.seed}")
     try:
@@ -188,7 +205,7 @@ def _cmd_solve(args) -> int:
         except ValueError as err:
             raise UsageError(str(err)) from None
     _run_solve(scene, cfg, args.seed, out, Path(args.figures) if args.figures else None, args.quiet,
-               start=start, checkpoint=args.checkpoint, resume=args.resume)
+               start=start, checkpoint=args.checkpoint, resume=args.resume, figure_options=figure_options)
     return 0
 
 
@@ -204,6 +221,7 @@ def _cmd_scene(args) -> int:
          arg("--out", default="out"),
          arg("--grains", type=int, default=250_000),
          arg("--seed", type=int, default=0),
+         *FIGURE_ARGS,
          arg("--quiet", action="store_true"))
 def _cmd_main(args) -> int:
     """The README's main job: the paper's scene by the full solver, with the MSTE beside it."""
@@ -219,12 +237,13 @@ def _cmd_main(args) -> int:
         raise UsageError(str(err)) from None
     scene = Scene()
     configs = {method: _config(args, method, scene) for method in MAIN_METHODS}  # every rule before any work
+    figure_options = _figure_options(args)
     t0 = time.perf_counter()
     sols = {}
     for method, cfg in configs.items():
         sols[method] = _run_solve(scene, cfg, args.seed, outdir / f"{method}.nc", outdir / f"figures_{method}",
-                                  args.quiet)
-    plot_overlay({m: s.dataset for m, s in sols.items()}, outdir / "figures_overlay")
+                                  args.quiet, figure_options=figure_options)
+    plot_overlay({m: s.dataset for m, s in sols.items()}, outdir / "figures_overlay", **figure_options)
     if not args.quiet:
         for m, s in sols.items():
             ds = s.dataset

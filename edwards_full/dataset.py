@@ -31,10 +31,12 @@ if TYPE_CHECKING:  # pragma: no cover
     from .population import GrainSample
     from .scene import Scene
 
-__all__ = ["build_dataset", "theta_law", "THIN"]
+__all__ = ["build_dataset", "theta_law", "theta_target", "theta_edges", "THIN"]
 
 #: candidates per grain the observables are computed from
 THIN = 8
+#: blocks of grains behind the Monte Carlo error of P_f (batch means)
+P_F_BATCHES = 10
 
 
 def _centers(edges: np.ndarray) -> np.ndarray:
@@ -49,8 +51,27 @@ def theta_edges(scene: "Scene") -> np.ndarray:
     return np.linspace(0.0, sym.period, N_THETA_BINS + 1)
 
 
+def _theta_ratio(theta: np.ndarray, scene: "Scene", repeats: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres, histogram of the reduced angles over the fabric's one-angle density (mean 1), its standard
+    error): contacts counted as independent (an approximation: a grain's four angles are not), each grain
+    ``repeats`` times (the pooled iterations of one population repeat its grains)."""
+    sym = scene.symmetry()
+    if sym.level == "isotropic":
+        sym = Symmetry("reflect")
+    red = sym.reduce(theta).ravel()
+    edges = theta_edges(scene)
+    counts, _ = np.histogram(red, bins=edges)
+    c = _centers(edges)
+    target = angle_density(scene.fabric, c)
+    ratio = (counts / counts.mean()) / (target / target.mean())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.where(counts > 0, ratio / np.sqrt(counts / repeats), np.nan)
+    return c, ratio, err
+
+
 def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.ndarray]:
-    """Collapsed angle law of the output grains on the reduced domain, relative to the target (1 = exact).
+    """Collapsed angle law of the output grains on the reduced domain, relative to the fabric's one-angle
+    density 1 + eps cos 2(theta - phi) (1 where the output follows it).
 
     Returns
     -------
@@ -58,16 +79,38 @@ def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.nda
     ratio : ndarray, shape (N_THETA_BINS,)
         On :func:`theta_edges`.
     """
-    sym = scene.symmetry()
-    if sym.level == "isotropic":
-        sym = Symmetry("reflect")
-    red = sym.reduce(sample.theta).ravel()
-    edges = np.linspace(0.0, sym.period, N_THETA_BINS + 1)
-    counts, _ = np.histogram(red, bins=edges)
-    c = _centers(edges)
-    target = angle_density(scene.fabric, c)
-    ratio = (counts / counts.mean()) / (target / target.mean())
+    c, ratio, _ = _theta_ratio(sample.theta, scene)
     return c, ratio
+
+
+#: the exact protocol's target for P_theta is drawn from the fabric: this many draws per solver grain,
+#: at least THETA_TARGET_MIN and at most THETA_TARGET_MAX (100 000 draws: 1.2 s on a loaded 2-core box)
+THETA_TARGET_PER_GRAIN, THETA_TARGET_MIN, THETA_TARGET_MAX = 4, 20_000, 200_000
+
+
+def theta_target(scene: "Scene", n_grains: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """What P_theta should be under the scene's protocol, with its Monte Carlo standard error.
+
+    Paper protocol: 1 (the attempted angles are tuned so that the stable grains' angles follow the
+    fabric's one-angle density).  Exact protocol: the stable grains of the fabric *as drawn*: the
+    steric exclusion between neighbouring contacts makes their one-angle law non-uniform (on the
+    paper's quartered fabric 0.43 at a quadrant's edge to 1.40 at its middle), so an independent draw
+    of the fabric (seed ``[seed, 11]``, apart from the solve's streams) is the target.
+
+    Returns
+    -------
+    target, err : ndarray, shape (N_THETA_BINS,)
+    """
+    if scene.protocol == "paper":
+        return np.ones(N_THETA_BINS), np.zeros(N_THETA_BINS)
+    from .fabric import sample_fabric
+    from .statics import solve_grains
+
+    n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
+    theta = sample_fabric(scene.fabric, n, np.random.default_rng(np.random.SeedSequence([int(seed), 11])))
+    stable = solve_grains(theta).stable
+    _, target, err = _theta_ratio(theta[stable], scene)
+    return target, err
 
 
 class _Observed:
@@ -114,7 +157,8 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
     t_rep = np.repeat(o.sample.t.ravel(), 4)
-    return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f),
+    P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES)
+    return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
             **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),
             "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample))}
@@ -139,8 +183,14 @@ def _grain_factor(o: _Observed) -> dict[str, xr.Variable]:
 
 
 def _fabric(o: _Observed) -> dict[str, xr.Variable]:
-    th_c, p_th = theta_law(o.sample, o.scene)
-    return {**binned("theta_red", theta_edges(o.scene), th_c), "P_theta": variable("P_theta", p_th)}
+    # exact protocol: the pooled iterations repeat the population's grains, so count each once (the paper
+    # protocol draws its grains afresh from the bank of attempted angles every iteration)
+    repeats = max(o.sample.n / o.config.n_grains, 1.0) if o.scene.protocol == "exact" else 1.0
+    th_c, p_th, err = _theta_ratio(o.sample.theta, o.scene, repeats=repeats)
+    target, target_err = theta_target(o.scene, o.config.n_grains, o.sol.seed)
+    return {**binned("theta_red", theta_edges(o.scene), th_c), "P_theta": variable("P_theta", p_th),
+            "P_theta_err": variable("P_theta_err", err), "P_theta_target": variable("P_theta_target", target),
+            "P_theta_target_err": variable("P_theta_target_err", target_err)}
 
 
 def _law(o: _Observed) -> dict[str, xr.Variable]:

@@ -111,6 +111,46 @@ def pdf_f(sample, f_edges: np.ndarray, bandwidth_factor: float = 1.0) -> tuple[n
     return P, mean, n_eff
 
 
+def pdf_f_error(sample, f_edges: np.ndarray, n_grains: int, batches: int = 10) -> np.ndarray:
+    """Monte Carlo standard error of :func:`pdf_f` by batch means over blocks of grains.
+
+    The grains are split into ``batches`` blocks by their index in the solver's population (row
+    ``r`` is grain ``r % n_grains``: a grain's pooled iterations stay in one block, so their
+    correlation is inside the batch); P_f of each block with the KDE bandwidth held at the full
+    sample's (Scott's h ~ n_eff^(-1/5), so a block's factor is (n_eff_block / n_eff)^(1/5)), and the
+    error of the mean is the blocks' standard deviation / sqrt(batches).  It holds the noise of the
+    grains and their loads; the error of the law P(F | theta) that all grains share is not in it.
+
+    Parameters
+    ----------
+    sample : GrainSample
+    f_edges : ndarray, shape (b + 1,)
+    n_grains : int
+        Grains of the solver's population.
+    batches : int
+
+    Returns
+    -------
+    ndarray, shape (b,)
+        NaN where fewer than 2 blocks hold grains.
+    """
+    _, _, n_eff = pdf_f(sample, f_edges)
+    block = (np.arange(sample.n) % max(int(n_grains), 1)) * batches // max(int(n_grains), 1)
+    rows = []
+    for b in range(batches):
+        sub = sample.subset(block == b)
+        if sub.n == 0:
+            continue
+        _, _, w = sub.contacts()
+        n_b = float(w.sum() ** 2 / np.sum(w * w)) if np.any(w > 0) else 0.0
+        if not n_b > 0 or not n_eff > 0:
+            continue
+        rows.append(pdf_f(sub, f_edges, bandwidth_factor=(n_b / n_eff) ** 0.2)[0])
+    if len(rows) < 2:
+        return np.full(f_edges.size - 1, np.nan)
+    return np.std(np.asarray(rows), axis=0, ddof=1) / np.sqrt(len(rows))
+
+
 def pdf_fx(sample, fx_edges: np.ndarray, bandwidth_factor: float = 1.0) -> tuple[np.ndarray, float, float]:
     """P_x(f_x) of f_x = |F cos theta| / <|F cos theta|>.
 

@@ -5,8 +5,15 @@ names of ``docs/FORMAT.md`` (``f``, ``P_f``, ``fx``, ``P_fx``, ``rotation``,
 ``w``, ``P_w``, ``s``, ``Psi_bar``, ``Psi_bar_density``, ``s_st``, ``t``,
 ``P_st``, ``s_c``, ``F1``, ``C_F``, ``theta_red``, ``P_theta``, the
 per-iteration diagnostics and the scalar ``fit_*`` variables), returns the
-:class:`matplotlib.figure.Figure`, and, when ``path`` is given, writes a PNG
-at 120 dpi and closes the figure.
+:class:`matplotlib.figure.Figure`, and, when ``path`` is given, writes it in the
+format of the path's suffix (``.png``, ``.pdf``, ``.svg``) at :data:`DPI` (or
+``dpi``) and closes the figure.  :func:`plot_solution` and :func:`plot_overlay`
+take ``fmt`` and ``dpi`` (the command line's ``--format`` and ``--dpi``).
+
+Error bands are the Monte Carlo standard errors the file carries: ``P_f_err``
+(batch means over blocks of the solver's grains; the law's common error is not
+in it) and ``P_theta_err`` / ``P_theta_target_err`` (counts per bin), drawn as
++-2 sigma.  A fit flagged failed (``ok`` = 0 on its values) is not drawn.
 
 Figures are built as bare :class:`~matplotlib.figure.Figure` objects on an
 Agg canvas, so nothing is ever shown interactively and the caller's pyplot
@@ -41,6 +48,8 @@ __all__ = [
 ]
 
 DPI = 120
+#: the formats figures are written in (``--format``)
+FORMATS = ("png", "pdf", "svg")
 PathLike = str | Path
 
 _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
@@ -57,12 +66,16 @@ def new_figure(figsize: tuple[float, float] = (6.0, 4.5)) -> Figure:
     return fig
 
 
-def save_figure(fig: Figure, path: PathLike | None) -> Figure:
-    """Save ``fig`` as PNG at :data:`DPI` if ``path`` is given, then release it."""
+def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) -> Figure:
+    """Save ``fig`` if ``path`` is given, in its suffix's format (png without one), at ``dpi`` (default
+    :data:`DPI`; vector formats keep it for their raster parts), then release it."""
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=DPI, format="png")
+        fmt = path.suffix.lstrip(".").lower() or "png"
+        if fmt not in FORMATS:
+            raise ValueError(f"figure format {fmt!r} of {path}: use one of {', '.join(FORMATS)}")
+        fig.savefig(path, dpi=DPI if dpi is None else dpi, format=fmt)
         # "closing": a bare Figure is not registered with pyplot, so there is no
         # window or global state to release; it is freed with its last reference.
     return fig
@@ -311,47 +324,94 @@ def _pf_inset(ax: Axes, f: np.ndarray, P: np.ndarray, ds: xr.Dataset | None = No
 # single-solution figures
 # ----------------------------------------------------------------------------
 
+def _band(ax: Axes, ds: xr.Dataset, name: str, x: np.ndarray, y: np.ndarray, color: str,
+          label: str | None = None) -> bool:
+    """Shade y +- 2 sigma, sigma the variable ``name`` (on a log axis the band stops where it would cross 0)."""
+    err = _xy(ds, name)
+    if err is None or err[1].shape != y.shape:
+        return False
+    e = np.where(np.isfinite(err[1]), err[1], 0.0)
+    lo, hi = y - 2 * e, y + 2 * e
+    if ax.get_yscale() == "log":
+        lo = np.where(lo > 0, lo, np.nan)
+    ax.fill_between(x, lo, hi, color=color, alpha=0.3, lw=0, label=label)
+    return True
+
+
+PF_BAND_LABEL = r"$\pm 2\sigma$ Monte Carlo (batches of grains)"
+
+
+def _tail_line(ds: xr.Dataset, f: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """A e^{-kappa f} over the tail fit's window 1.5 < f < 4, A matched to the data there (log space)."""
+    kappa = _params(ds, ("fit_tail_decay",))
+    if kappa is None:
+        return None
+    sel = (f >= 1.5) & (f <= 4.0) & np.isfinite(P) & (P > 0)
+    if sel.sum() < 2:
+        return None
+    logA = float(np.mean(np.log(P[sel]) + kappa[0] * f[sel]))
+    ff = np.linspace(1.0, f.max(), 100)
+    return ff, np.exp(logA - kappa[0] * ff)
+
+
 def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
-    """P_f(f) on linear axes with the Chicago fit and a log-log inset below f = 1 (Fig. vectorPDF).
+    """P_f(f), linear with the Chicago fit and a log-log inset below f = 1 (Fig. vectorPDF), and semilog.
+
+    Left: linear axes, the Chicago fit, the log-log inset with the f^alpha power law.  Right: semilog
+    (the tail, where the full solution and the MSTE differ) with the exponential tail fit.  Both
+    shade +-2 sigma of the Monte Carlo error ``P_f_err`` (batch means over blocks of the solver's
+    grains) where the file has it.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        Solution with ``f`` and ``P_f``; optional ``fit_chicago_{a,b,c,d}``
-        (smooth curve, Eq. chicagofit), ``fit_powerlaw_alpha`` (dashed
-        f^alpha in the inset, its prefactor matched to the data over
-        0.2 < f < 0.9) and ``fit_tail_decay`` (quoted in the legend).
+        Solution with ``f`` and ``P_f``; optional ``P_f_err``, ``fit_chicago_{a,b,c,d}``
+        (smooth curve, Eq. chicagofit), ``fit_powerlaw_alpha`` (dashed f^alpha in the inset,
+        its prefactor matched to the data over 0.2 < f < 0.9) and ``fit_tail_decay``.
     path : str or Path, optional
-        Where to write the PNG.
+        Where to write the figure (its suffix gives the format).
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
-    ax = fig.add_subplot()
+    fig = new_figure((11.0, 4.5))
+    ax, ax_log = fig.subplots(1, 2)
     data = _xy(ds, "P_f")
     if data is None:
         _missing(ax, "P_f")
+        _missing(ax_log, "P_f")
         return save_figure(fig, path)
     f, P = data
-    ax.plot(f, P, "o", ms=2.5, color="k", mfc="none", label="transport solution")
     fit = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
-    if fit is not None:
-        ff = np.linspace(0.0, f.max(), 400)
-        a, b, c, d = fit
-        ax.plot(ff, ob.chicago_law(ff, *fit), "-", color="C0",
-                label=rf"$a(1-be^{{-cf^2}})e^{{-df}}$: a={_fmt(a)}, b={_fmt(b)}, c={_fmt(c)}, d={_fmt(d)}")
-    kappa = _scalar(ds, "fit_tail_decay")
-    if kappa is not None:
-        ax.plot([], [], " ", label=rf"tail decay $\kappa$ = {_fmt(kappa)}")
-    ax.set_xlabel(r"$f = F/\langle F\rangle$")
-    ax.set_ylabel(r"$P_f(f)$")
-    ax.set_xlim(0, f.max())
+    ff = np.linspace(0.0, f.max(), 400)
+    for a in (ax, ax_log):
+        if a is ax_log:
+            a.set_yscale("log")
+        _band(a, ds, "P_f_err", f, P, "0.6", PF_BAND_LABEL if a is ax else None)
+        a.plot(f, P if a is ax else _positive(P), "o", ms=2.5, color="k", mfc="none", label="transport solution")
+        if fit is not None:
+            fa, fb, fc, fd = fit
+            a.plot(ff, ob.chicago_law(ff, *fit) if a is ax else _positive(ob.chicago_law(ff, *fit)), "-", color="C0",
+                   label=rf"$a(1-be^{{-cf^2}})e^{{-df}}$: a={_fmt(fa)}, b={_fmt(fb)}, c={_fmt(fc)}, d={_fmt(fd)}"
+                   if a is ax else "Chicago fit")
+        a.set_xlabel(r"$f = F/\langle F\rangle$")
+        a.set_ylabel(r"$P_f(f)$")
+        a.set_xlim(0, f.max())
+    why = _fit_failed(ds, ("fit_chicago_a",))
+    if why:
+        ax.plot([], [], " ", label=f"Chicago fit failed ({why.split(':')[0]}): not drawn")
+    tail = _tail_line(ds, f, P)
+    if tail is not None:
+        kappa = _scalar(ds, "fit_tail_decay")
+        ax_log.plot(*tail, "--", color="C3", lw=1.2, label=rf"$e^{{-\kappa f}}$, $\kappa$ = {_fmt(kappa)} (1.5 < f < 4)")
     ax.set_ylim(bottom=0)
+    _log_ylim(ax_log, _positive(P))
     ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 0.1), frameon=False)
+    ax_log.legend(fontsize=7, loc="upper right", frameon=False)
     _pf_inset(ax, f, P, ds, fit)
     _title(ax, ds, "Contact force magnitude")
+    ax_log.set_title("semilog: the tail", fontsize=9)
     return save_figure(fig, path)
 
 
@@ -683,38 +743,79 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     return save_figure(fig, path)
 
 
+def _ptheta_target(ds: xr.Dataset, n: int) -> tuple[np.ndarray, np.ndarray, str] | None:
+    """(target, its standard error, what it is) of P_theta under the file's protocol, or None if unknown."""
+    protocol = str(ds.attrs.get("fabric_protocol", ""))
+    tgt = _xy(ds, "P_theta_target")
+    if tgt is not None and tgt[1].size == n:
+        err = _xy(ds, "P_theta_target_err")
+        e = err[1] if err is not None and err[1].size == n else np.zeros(n)
+        what = ("paper protocol: flat (the attempted angles are tuned to it)" if protocol == "paper" else
+                "exact protocol: the fabric's stable grains as drawn (independent draw)")
+        return tgt[1], e, what
+    if protocol == "paper":  # files written before P_theta_target: the paper protocol's target is flat
+        return np.ones(n), np.zeros(n), "paper protocol: flat"
+    return None
+
+
 def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
-    """Collapsed contact-angle law of the output grains (mean 1) with the +-2 % band about 1.
+    """Collapsed contact-angle law of the output grains against its protocol's own target.
+
+    The paper protocol tunes its attempted angles so that the output is flat (1); under the exact
+    protocol the output is the fabric's stable grains, whose one-angle law is not flat (steric
+    exclusion: on the paper's quartered fabric 0.43 at a quadrant's edge to 1.4 at its middle), and
+    its target is an independent draw of that fabric (``P_theta_target``).  Top: P_theta with
+    +-2 sigma error bars (``P_theta_err``) and the target with its +-2 sigma band; bottom: the
+    deviation in units of the combined sigma, with chi^2/dof in the title.
 
     Parameters
     ----------
     ds : xarray.Dataset
-        ``P_theta`` on ``theta_red``.
+        ``P_theta`` on ``theta_red``; optional ``P_theta_err``, ``P_theta_target``,
+        ``P_theta_target_err``.
     path : str or Path, optional
 
     Returns
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
-    ax = fig.add_subplot()
+    fig = new_figure((6.0, 5.5))
+    ax, ax_dev = fig.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     data = _xy(ds, "P_theta")
     if data is None:
         _missing(ax, "P_theta")
         return save_figure(fig, path)
     th, y = data
-    ax.axhspan(0.98, 1.02, color="C0", alpha=0.15, lw=0, label=r"$\pm 2\,\%$")
-    ax.axhline(1.0, color="C0", lw=0.8)
-    ax.plot(th, y, "-o", ms=2.5, color="k", lw=1, label=r"$P_\theta$ / mean")
-    finite = y[np.isfinite(y)]
-    dev = float(np.max(np.abs(finite - 1.0))) if finite.size else 0.0
-    half = max(0.05, 1.3 * dev)
-    ax.set_ylim(1 - half, 1 + half)
-    ax.set_xlim(th.min(), th.max())
-    ax.set_xlabel(r"reduced contact angle $\theta$ (rad)")
-    ax.set_ylabel(r"$P_\theta(\theta)$ (flat = 1)")
-    ax.legend(fontsize=8, loc="upper right", frameon=False)
-    _title(ax, ds, f"Output contact angles (max |dev| {100 * dev:.2g} %)")
+    err = _xy(ds, "P_theta_err")
+    e = err[1] if err is not None and err[1].size == y.size else None
+    target = _ptheta_target(ds, y.size)
+    text = "Output contact angles"
+    if target is not None:
+        t, te, what = target
+        ax.fill_between(th, t - 2 * te, t + 2 * te, color="C0", alpha=0.25, lw=0)
+        ax.plot(th, t, "-", color="C0", lw=1.2, label=f"target, {what}")
+    ax.errorbar(th, y, yerr=None if e is None else 2 * e, fmt="o", ms=3, color="k", mfc="none", lw=0.8,
+                capsize=1.5, label=r"$P_\theta$ of the output grains" + ("" if e is None else r" ($\pm 2\sigma$)"))
+    if target is not None and e is not None:
+        sig = np.sqrt(e ** 2 + te ** 2)
+        z = (y - t) / np.where(sig > 0, sig, np.nan)
+        ok = np.isfinite(z)
+        ax_dev.axhspan(-2, 2, color="0.85", lw=0)
+        ax_dev.axhline(0, color="C0", lw=0.8)
+        ax_dev.plot(th[ok], z[ok], "o", ms=3, color="k", mfc="none")
+        ax_dev.set_ylim(-max(4.0, 1.2 * np.nanmax(np.abs(z))), max(4.0, 1.2 * np.nanmax(np.abs(z))))
+        chi2 = float(np.sum(z[ok] ** 2)) / max(int(ok.sum()), 1)
+        ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins", fontsize=8)
+    else:
+        _missing(ax_dev, "the deviation (no target or error)")
+        if target is None:
+            text += " (no target in this file for this protocol)"
+    ax.set_xlim(th.min() - 0.5 * (th[1] - th[0]), th.max() + 0.5 * (th[1] - th[0]))
+    ax.set_ylabel(r"$P_\theta(\theta)$ / fabric density")
+    ax_dev.set_ylabel(r"(data $-$ target) / $\sigma$")
+    ax_dev.set_xlabel(r"reduced contact angle $\theta$ (rad)")
+    ax.legend(fontsize=7, loc="best", frameon=False)
+    _title(ax, ds, text)
     return save_figure(fig, path)
 
 
@@ -725,26 +826,37 @@ _SOLUTION_FIGURES = (
 )
 
 
-def plot_solution(ds: xr.Dataset, outdir: PathLike) -> list[Path]:
+def _check_format(fmt: str, dpi: float | None) -> None:
+    if fmt not in FORMATS:
+        raise ValueError(f"figure format {fmt!r}: use one of {', '.join(FORMATS)}")
+    if dpi is not None and not (isinstance(dpi, (int, float)) and math.isfinite(dpi) and 10 <= dpi <= 2400):
+        raise ValueError(f"dpi must be a number in [10, 2400], got {dpi!r}")
+
+
+def plot_solution(ds: xr.Dataset, outdir: PathLike, fmt: str = "png", dpi: float | None = None) -> list[Path]:
     """Write every single-solution figure into ``outdir`` (created if needed).
 
     Parameters
     ----------
     ds : xarray.Dataset
     outdir : str or Path
+    fmt : {"png", "pdf", "svg"}
+    dpi : float, optional
+        Default :data:`DPI`.
 
     Returns
     -------
     list of Path
-        ``pf.png``, ``px.png``, ``pw.png``, ``psi.png``, ``pst.png``,
-        ``cf.png``, ``convergence.png``, ``ptheta.png`` in ``outdir``.
+        ``pf``, ``px``, ``pw``, ``psi``, ``pst``, ``cf``, ``convergence``,
+        ``ptheta`` (``.png`` or ``fmt``) in ``outdir``.
     """
+    _check_format(fmt, dpi)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fn in _SOLUTION_FIGURES:
-        p = outdir / name
-        fn(ds, p)
+        p = outdir / f"{Path(name).stem}.{fmt}"
+        save_figure(fn(ds), p, dpi)
         paths.append(p)
     return paths
 
@@ -760,10 +872,12 @@ def _styles(labels: Iterable[str]) -> dict[str, tuple[str, str]]:
     return {lab: (_OVERLAY_STYLES[i % len(_OVERLAY_STYLES)], f"C{i % 10}") for i, lab in enumerate(labels)}
 
 
-def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike) -> list[Path]:
+def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike, fmt: str = "png",
+                 dpi: float | None = None) -> list[Path]:
     """Same-axes comparison of several solutions (Fig. compare and its relatives).
 
-    Writes ``overlay_pf.png`` (P_f linear with a log-log inset below f = 1),
+    Writes ``overlay_pf.png`` (P_f linear with a log-log inset below f = 1, and
+    semilog: the tail, where full and MSA differ; +-2 sigma bands from ``P_f_err``),
     ``overlay_px.png`` (P_x semilog), ``overlay_pw.png`` (P_w semilog, one
     panel per rotation of the first solution) and ``overlay_pst.png`` (the t
     marginal of P_st, semilog, and the s marginal, linear).  A solution that
@@ -775,49 +889,66 @@ def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike) -> list[P
         Legend label -> solution, e.g. ``{"full": ds1, "msa-1": ds2}``.
     outdir : str or Path
         Created if needed.
+    fmt : {"png", "pdf", "svg"}
+    dpi : float, optional
 
     Returns
     -------
     list of Path
     """
+    _check_format(fmt, dpi)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     sty = _styles(datasets)
     paths: list[Path] = []
     for name, figure in (("pf", _overlay_pf), ("px", _overlay_px), ("pw", _overlay_pw), ("pst", _overlay_pst)):
-        paths.append(outdir / f"overlay_{name}.png")
-        save_figure(figure(datasets, sty), paths[-1])
+        paths.append(outdir / f"overlay_{name}.{fmt}")
+        save_figure(figure(datasets, sty), paths[-1], dpi)
     return paths
 
 
 def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
-    """P_f, linear with log-log inset (a figure of :func:`plot_overlay`)."""
-    fig = new_figure()
-    ax = fig.add_subplot()
+    """P_f, linear with log-log inset, and semilog (the tail, where full and MSA differ), each with its
+    +-2 sigma Monte Carlo band (a figure of :func:`plot_overlay`)."""
+    fig = new_figure((11.0, 4.5))
+    ax, ax_log = fig.subplots(1, 2)
+    ax_log.set_yscale("log")
     ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
-    fmax, low = 0.0, []
+    fmax, low, every = 0.0, [], []
+    banded = False
     for lab, ds in datasets.items():
         xy = _xy(ds, "P_f")
         if xy is None:
             continue
         f, P = xy
         ls, col = sty[lab]
+        for a in (ax, ax_log):
+            banded |= _band(a, ds, "P_f_err", f, P, col)
         ax.plot(f, P, ls, color=col, lw=1.3, label=lab)
+        ax_log.plot(f, _positive(P), ls, color=col, lw=1.3, label=lab)
         sel = (f > 0) & (f < 1)
         ins.loglog(f[sel], _positive(P[sel]), ls, color=col, lw=1)
         _tidy_log(ins, "xy")
         low.append(_positive(P[sel]))
+        every.append(_positive(P))
         fmax = max(fmax, float(f.max()))
     if fmax > 0:
-        ax.set_xlim(0, fmax)
+        for a in (ax, ax_log):
+            a.set_xlim(0, fmax)
         ax.set_ylim(bottom=0)
         _log_ylim(ins, *low, pad=1.5)
+        _log_ylim(ax_log, *every)
+        if banded:
+            ax.fill_between([], [], [], color="0.6", alpha=0.3, lw=0, label=PF_BAND_LABEL)
         ax.legend(fontsize=8, loc="lower left", frameon=False)
+        ax_log.legend(fontsize=8, loc="upper right", frameon=False)
     ins.set_xlabel("$f$", fontsize=7, labelpad=1)
     ins.tick_params(labelsize=7)
-    ax.set_xlabel(r"$f = F/\langle F\rangle$")
-    ax.set_ylabel(r"$P_f(f)$")
+    for a in (ax, ax_log):
+        a.set_xlabel(r"$f = F/\langle F\rangle$")
+        a.set_ylabel(r"$P_f(f)$")
     ax.set_title("Contact force magnitude: comparison", fontsize=9)
+    ax_log.set_title("semilog: the tail", fontsize=9)
     return fig
 
 

@@ -193,6 +193,10 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
                required=True, bounds=True, **_norm("F/<F>, <F> the global attribute mean_F")),
         Name("P_f", ("f",), "PDF of f", attrs={"estimator": "reflection KDE, Kish-Scott bandwidth"}, required=True,
              note="integrates to 1 over the grid"),
+        Name("P_f_err", ("f",), "Monte Carlo standard error of P_f",
+             attrs={"estimator": "batch means over 10 blocks of the solver's grains (a grain's pooled iterations "
+                                 "in one block), KDE bandwidth held at the full sample's"},
+             note="the noise of the grains and their loads; the error of the law all grains share is not in it"),
         _coord("fx", "normalised Cartesian force component f_x = |F_x|/<|F_x|>", grid="centres of 200 bins on [0, 8]",
                required=True, bounds=True, **_norm("|F_x|/<|F_x|>, <|F_x|> the global attribute mean_Fx")),
         Name("P_fx", ("fx",), "PDF of f_x", required=True),
@@ -226,7 +230,16 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
     Group("Fabric", "The output grains' angles against the scene's fabric.", (
         _coord("theta_red", "reduced contact angle", "radian", bounds=True,
                grid=f"centres of {N_THETA_BINS} bins on the scene's reduced domain ([0, pi/2] for an isotropic scene)"),
-        Name("P_theta", ("theta_red",), "collapsed angle law of the output grains over the target (1 = exact)"),
+        Name("P_theta", ("theta_red",), "collapsed angle law of the output grains over the fabric's one-angle "
+             "density 1 + eps cos 2(theta - phi)", note="mean 1; compare with P_theta_target, not with 1"),
+        Name("P_theta_err", ("theta_red",), "Monte Carlo standard error of P_theta",
+             note="P_theta / sqrt(distinct contacts in the bin): contacts counted as independent, the pooled "
+                  "iterations' repeats of a grain once (exact protocol)"),
+        Name("P_theta_target", ("theta_red",), "what P_theta should be under the scene's protocol",
+             note="paper protocol: 1; exact protocol: the stable grains of an independent draw of the fabric "
+                  "(4 per solver grain, 20 000 to 200 000; seed [seed, 11]): steric exclusion makes it non-uniform"),
+        Name("P_theta_target_err", ("theta_red",), "Monte Carlo standard error of P_theta_target",
+             note="0 for the paper protocol"),
     )),
     Group("The law", "The solution's P(F | theta) itself, for tools that recompute Upsilon from it "
           "(`edwards_full.io.density_from_dataset` rebuilds it).", (

@@ -131,44 +131,86 @@ def main(argv=None) -> int:
     return 0
 
 
-def figures(ds: xr.Dataset, msa_full: list, outdir: Path) -> None:
-    from matplotlib.figure import Figure
+#: what each sweep varies, for the axes
+SWEEP_LABELS = {
+    "grains": "grains", "bandwidth": "bandwidth factor", "k": "candidates k", "proposal-light-tail":
+    "light-tail proposal (1) / ray-gamma (0)", "damping": "damping", "stress_ratio": "<w_x>/<w_y>",
+    "fabric_epsilon": "fabric anisotropy epsilon",
+}
+#: how a point ended, drawn: (marker, colour, label); a failure is never drawn as a result
+OUTCOME_STYLE = {
+    "clean": ("o", "tab:green", "converged"),
+    "warned": ("o", "tab:orange", "converged, with a warning"),
+    "failed": ("X", "tab:red", "failed: not converged, target missed or refused"),
+}
+
+
+def outcome_class(converged: float, outcome: str, warnings_: str) -> str:
+    """``clean``, ``warned`` or ``failed`` (not converged, an error, a missed stress target)."""
+    if converged != 1 or str(outcome).startswith("error") or str(outcome) not in ("converged",):
+        return "failed"
+    return "warned" if warnings_ else "clean"
+
+
+def figures(ds: xr.Dataset, msa_full: list, outdir: Path, fmt: str = "png", dpi: float = 120) -> None:
+    """``stability_map`` (how every point ended, one panel per sweep) and ``pf_vs_anisotropy``
+    (P_f(0) and the tail decay against the two anisotropies, failed points marked as failures)."""
+    from edwards_full.plots import new_figure, save_figure
 
     outdir.mkdir(parents=True, exist_ok=True)
+    cls = np.array([outcome_class(c, o, w) for c, o, w in zip(ds.converged.values, ds.outcome.values,
+                                                              ds.warnings.values)])
     sweeps_ = list(dict.fromkeys(ds.sweep.values))
-    fig = Figure(figsize=(9, 0.5 + 0.45 * len(sweeps_) * 2))
-    ax = fig.add_subplot()
-    ylabels = []
-    for i, (sw, m) in enumerate([(s, m) for s in sweeps_ for m in ("full", "msa-1")]):
-        sel = (ds.sweep.values == sw) & (ds.method.values == m)
-        if not sel.any():
-            continue
-        ylabels.append((i, f"{sw} ({m})"))
-        for v, conv, out, warn in zip(ds.value.values[sel], ds.converged.values[sel], ds.outcome.values[sel],
-                                      ds.warnings.values[sel]):
-            colour = "tab:green" if conv == 1 and not warn else ("tab:orange" if conv == 1 else "tab:red")
-            marker = "x" if str(out).startswith("error") else "o"
-            ax.scatter([np.log10(v) if v > 0 else -2.5], [len(ylabels) - 1], c=colour, marker=marker, s=60)
-    ax.set_yticks(range(len(ylabels)), [lab for _, lab in ylabels], fontsize=7)
-    ax.set_xlabel("log10(swept value)  (green: converged, orange: converged with a warning, red: failed)")
-    ax.set_title("converged / failed over the swept parameters")
-    fig.tight_layout()
-    fig.savefig(outdir / "stability_map.png", dpi=120)
+    fig = new_figure((10.0, 1.0 + 1.05 * len(sweeps_)))
+    axes = fig.subplots(len(sweeps_), 1, squeeze=False)[:, 0]
+    for ax, sw in zip(axes, sweeps_):
+        on = ds.sweep.values == sw
+        values = sorted(set(ds.value.values[on]))
+        rows = [(m, sd) for m in ("full", "msa-1") for sd in sorted(set(ds.seed.values[on]))
+                if np.any(on & (ds.method.values == m) & (ds.seed.values == sd))]
+        for i, (m, sd) in enumerate(rows):
+            sel = on & (ds.method.values == m) & (ds.seed.values == sd)
+            for v, c in zip(ds.value.values[sel], cls[sel]):
+                marker, colour, _ = OUTCOME_STYLE[c]
+                ax.scatter([values.index(v)], [i], marker=marker, c=colour, s=70 if c == "failed" else 45, zorder=3)
+        ax.set_yticks(range(len(rows)), [f"{m}" + (f", seed {int(sd)}" if len(rows) > 2 else "") for m, sd in rows],
+                      fontsize=8)
+        ax.set_ylim(-0.6, len(rows) - 0.4)
+        ax.set_xticks(range(len(values)), [f"{v:g}" for v in values], fontsize=8)
+        ax.set_xlim(-0.5, max(len(values), 2) - 0.5)
+        ax.set_ylabel(SWEEP_LABELS.get(sw, sw), fontsize=8, rotation=0, ha="right", va="center")
+        ax.grid(axis="x", color="0.9")
+    for c, (marker, colour, label) in OUTCOME_STYLE.items():
+        axes[0].scatter([], [], marker=marker, c=colour, label=label)
+    axes[0].legend(fontsize=8, ncol=3, loc="lower center", bbox_to_anchor=(0.5, 1.0), frameon=False)
+    axes[-1].set_xlabel("swept value (each panel its own)")
+    save_figure(fig, outdir / f"stability_map.{fmt}", dpi)
 
-    fig = Figure(figsize=(10, 4))
+    fig = new_figure((10.0, 6.5))
+    grid = fig.subplots(2, 2, sharex="col")
+    quantities = (("P_f0", r"$P_f$ at the first bin ($f$ = 0.02)"), ("tail", r"tail decay $\kappa$ of $P_f$"))
     for j, sw in enumerate(("stress_ratio", "fabric_epsilon")):
-        ax = fig.add_subplot(1, 2, j + 1)
-        for m, style in (("full", "o-"), ("msa-1", "s--")):
-            sel = (ds.sweep.values == sw) & (ds.method.values == m) & (ds.seed.values == 1)
-            order = np.argsort(ds.value.values[sel])
-            ax.plot(ds.value.values[sel][order], ds.P_f0.values[sel][order], style, label=f"{m} P_f(0)")
-            ax.plot(ds.value.values[sel][order], ds["tail"].values[sel][order] / 4, style, alpha=0.5,
-                    label=f"{m} tail decay / 4")
-        ax.set_xlabel("<w_x>/<w_y>" if sw == "stress_ratio" else "fabric epsilon")
-        ax.legend(fontsize=7)
-        ax.set_title(f"P_f against {sw.replace('_', ' ')}")
-    fig.tight_layout()
-    fig.savefig(outdir / "pf_vs_anisotropy.png", dpi=120)
+        for i, (q, ylabel) in enumerate(quantities):
+            ax = grid[i, j]
+            for m, style, colour in (("full", "o-", "C0"), ("msa-1", "s--", "C1")):  # failed: hollow, red
+                sel = (ds.sweep.values == sw) & (ds.method.values == m)
+                x, y, c = ds.value.values[sel], ds[q].values[sel], cls[sel]
+                good = c != "failed"
+                xs = sorted(set(x[good]))
+                mean = [np.mean(y[good & (x == v)]) for v in xs]  # over the seeds that converged
+                ax.plot(xs, mean, style, color=colour, ms=4, label=f"{m} (mean of converged seeds)")
+                ax.plot(x[good], y[good], ".", color=colour, ms=3, alpha=0.6)
+                if np.any(~good):
+                    ax.plot(x[~good], y[~good], style[0], color="tab:red", mfc="none", ms=8, mew=1.3,
+                            label=f"{m} failed (red, hollow: not a result)")
+            ax.set_ylabel(ylabel)
+            if i == 1:
+                ax.set_xlabel(SWEEP_LABELS[sw])
+            ax.grid(color="0.92")
+            ax.legend(fontsize=7, frameon=False)
+    grid[0, 0].set_title("against the stress anisotropy", fontsize=9)
+    grid[0, 1].set_title("against the fabric anisotropy", fontsize=9)
+    save_figure(fig, outdir / f"pf_vs_anisotropy.{fmt}", dpi)
 
 
 if __name__ == "__main__":

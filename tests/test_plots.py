@@ -227,3 +227,63 @@ def test_fast_transform_matches_observables():
     ref, _ = ob.px_from_pf_normalised(f, P, x)
     got = plots._px_from_pf_grid(f, P, x)
     np.testing.assert_allclose(got, ref, rtol=1e-3)
+
+
+# ----------------------------------------------------------------------------
+# formats, error bands, targets, failed fits (issue 14)
+# ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("fmt,magic", [("pdf", b"%PDF"), ("svg", b"<?xml")])
+def test_plot_solution_writes_other_formats(solution, tmp_path, fmt, magic):
+    paths = plots.plot_solution(solution, tmp_path, fmt=fmt, dpi=60)
+    assert [p.suffix for p in paths] == [f".{fmt}"] * 8
+    assert all(p.read_bytes().startswith(magic) for p in paths)
+    with pytest.raises(ValueError, match="format"):
+        plots.plot_solution(solution, tmp_path, fmt="jpg")
+
+
+def test_dpi_sets_the_raster_size(solution, tmp_path):
+    from matplotlib.image import imread
+
+    plots.save_figure(plots.plot_pw(solution), tmp_path / "a.png", dpi=50)
+    plots.save_figure(plots.plot_pw(solution), tmp_path / "b.png", dpi=100)
+    (ha, wa), (hb, wb) = imread(tmp_path / "a.png").shape[:2], imread(tmp_path / "b.png").shape[:2]
+    assert abs(hb / ha - 2.0) < 0.05 and abs(wb / wa - 2.0) < 0.05
+
+
+def test_pf_has_a_semilog_panel_and_the_error_band(solution):
+    ds = solution.copy()
+    ds["P_f_err"] = ("f", 0.05 * ds.P_f.values)
+    ax, ax_log = plots.plot_pf(ds).axes[:2]
+    assert ax.get_yscale() == "linear" and ax_log.get_yscale() == "log"
+    for a in (ax, ax_log):  # the band: a filled +-2 sigma region around the data
+        (band,) = [c for c in a.collections if c.get_paths() and len(c.get_paths()[0].vertices) > 10]
+        top = band.get_paths()[0].vertices[:, 1].max()
+        assert top == pytest.approx(np.nanmax(ds.P_f.values * 1.1), rel=1e-6)
+    ov = plots._overlay_pf({"a": ds, "b": solution}, plots._styles(["a", "b"]))
+    assert ov.axes[1].get_yscale() == "log"
+
+
+def test_ptheta_is_held_against_its_protocols_target(solution):
+    ds = solution.copy()
+    n = ds.sizes["theta_red"]
+    target = np.linspace(0.4, 1.4, n)
+    ds["P_theta"] = ("theta_red", target + 0.01)
+    ds["P_theta_err"] = ("theta_red", np.full(n, 0.01))
+    ds["P_theta_target"] = ("theta_red", target)
+    ds["P_theta_target_err"] = ("theta_red", np.zeros(n))
+    ds.attrs["fabric_protocol"] = "exact"
+    fig = plots.plot_ptheta(ds)
+    line = [ln for ln in fig.axes[0].lines if ln.get_label().startswith("target")][0]
+    np.testing.assert_allclose(line.get_ydata(), target)  # not the flat line of the paper protocol
+    assert "chi^2" in fig.axes[1].get_title().replace("$\\chi^2$", "chi^2")
+    assert "= 1.00 over" in fig.axes[1].get_title()  # deviations of exactly 1 sigma
+
+
+def test_a_failed_fit_is_not_drawn(solution):
+    ds = solution.copy()
+    for n in ("fit_bessel_a1", "fit_bessel_a2", "fit_bessel_beta"):
+        ds[n].attrs.update(ok=0, quality="failed", message="degenerate: a1 and a2 correlated")
+    labels = [ln.get_label() for ln in plots.plot_px(ds).axes[0].lines]
+    assert not any(lab.startswith("$C_1") for lab in labels)
+    assert any("Bessel fit failed (degenerate)" in lab for lab in labels)
