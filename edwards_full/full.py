@@ -39,7 +39,7 @@ from scipy import special
 from . import kernels
 from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density
-from .errors import (KBiasWarning, OversmoothingWarning, ProposalTailWarning, SceneError,
+from .errors import (ConfigError, KBiasWarning, OversmoothingWarning, ProposalTailWarning, SceneError,
                      WeightDegeneracyWarning)
 from .population import GrainSample
 from .proposals import proposal_for
@@ -131,7 +131,7 @@ class FullSolver(Solver):
         Rule(lambda scene, cfg: cfg.density_path != "exact" or importlib.util.find_spec("sklearn") is not None,
              lambda scene, cfg: "density_path='exact' (the reference KDE) needs scikit-learn, which is not "
                                 "installed: pip install 'edwards_full[exact]' (the default 'binned' path needs "
-                                "nothing more)"),
+                                "nothing more)", ConfigError),
     )
     candidate_loads = True
     supports_extrapolation = True

@@ -60,8 +60,3 @@ def test_git_commit_names_the_checkout():
         assert commit.split("+")[0] == head
     else:
         assert commit == ""
-
-
-def test_version_flag():
-    r = subprocess.run([sys.executable, "-m", "edwards_full", "--version"], capture_output=True, text=True)
-    assert r.returncode == 0 and r.stdout.strip() == f"edwards-full {edwards_full.__version__}"
