@@ -145,6 +145,9 @@ class FabricKind:
     density: Callable[["Fabric", np.ndarray], np.ndarray] = cos2_density
     validate: Callable[["Fabric"], None] = lambda fabric: None
     forced: Mapping[str, object] = None  # type: ignore[assignment]
+    #: ``z_fabric(fabric) -> ZFabric``: the same law for grains of any z (a coordination mix);
+    #: None for a four-contact construction (the quartered kinds)
+    z_fabric: Callable[["Fabric"], object] | None = None
 
 
 class FabricKinds(Mapping):
@@ -192,6 +195,15 @@ def _anisotropic_symmetry(fabric: "Fabric", iso_stress: bool) -> str:
     return "quarter-mirror" if iso_stress else "reflect"
 
 
+def _z_fabric(kind: str, fabric: "Fabric"):
+    """The z-contact law of a circle fabric (:class:`edwards_full.zfabric.ZFabric`)."""
+    from .zfabric import ZFabric
+
+    if kind == "isotropic":
+        return ZFabric("isotropic", fabric.exclusion)
+    return ZFabric("anisotropic", fabric.exclusion, fabric.epsilon, fabric.phi)
+
+
 #: every fabric kind, by name: ``Fabric(kind=...)`` accepts exactly these
 FABRIC_KINDS = FabricKinds(
     FabricKind("quartered", "contact j uniform in quadrant j, with steric exclusion (the paper's quartered isotropy)",
@@ -199,11 +211,12 @@ FABRIC_KINDS = FabricKinds(
                validate=_quartered_rules),
     FabricKind("isotropic", "four angles around the circle with the exclusion, rotated uniformly, not quartered",
                draw=_draw_circle, symmetry=_stress_splits("isotropic"), quartered=lambda f: False,
-               validate=_no_cos2, forced={"quartered": False}),
+               validate=_no_cos2, forced={"quartered": False}, z_fabric=lambda f: _z_fabric("isotropic", f)),
     FabricKind("anisotropic", "density 1 + epsilon cos 2(theta - phi) per angle before exclusion, quartered "
                "unless quartered=False",
                draw=lambda f, n, rng: (_draw_quartered if f.quartered else _draw_circle)(f, n, rng),
-               symmetry=_anisotropic_symmetry, quartered=lambda f: f.quartered),
+               symmetry=_anisotropic_symmetry, quartered=lambda f: f.quartered,
+               z_fabric=lambda f: _z_fabric("anisotropic", f)),
 )
 
 

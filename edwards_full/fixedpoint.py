@@ -71,7 +71,7 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = N
     n_bins = edges.size - 1
     if chunk is None:  # about 4 MB of temporaries, as in the full solver's step
         chunk = max(1024, (1 << 19) // (4 * sample.k))
-    hist = kernels.force_halves_histogram(sample, n_bins, 1.0 / (edges[1] - edges[0]), chunk)
+    hist = sample.force_halves_histogram(n_bins, 1.0 / (edges[1] - edges[0]), chunk)  # a ZSample's own
     return _halves_to_laws(hist, edges)
 
 
@@ -239,7 +239,7 @@ class FixedPointDriver:
                            f"lag residual {hist['residual_lag'][-1]:.4g}, noise floor {fl:.4g} "
                            f"(need <= {cfg.tol} x floor)")
                 warnings.warn(message, NonConvergenceWarning, stacklevel=2)
-        pooled = GrainSample.concatenate(samples) if samples else sample
+        pooled = type(samples[0]).concatenate(samples) if samples else sample  # GrainSample or ZSample
         return DriverResult(state, pooled, hist, converged_at is not None and status == "converged",
                             converged_at, status, message, _contraction(hist), samples)
 

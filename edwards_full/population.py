@@ -113,6 +113,20 @@ class GrainSample:
         w = np.broadcast_to(self.weight[:, :, None], F.shape)
         return F.ravel(), theta.ravel(), w.ravel()
 
+    def contact_t(self) -> np.ndarray:
+        """t of each contact's candidate, aligned with :meth:`contacts`, shape (4 n k,)."""
+        return np.repeat(self.t.ravel(), 4)
+
+    def contact_angles(self) -> np.ndarray:
+        """Angles of every contact of the grains (once per grain), shape (4 n,)."""
+        return self.theta.ravel()
+
+    def force_halves_histogram(self, n_bins: int, inv_width: float, chunk: int) -> np.ndarray:
+        """The driver's residual histograms of the even and odd grains (:func:`kernels.force_halves_histogram`)."""
+        from . import kernels
+
+        return kernels.force_halves_histogram(self, n_bins, inv_width, chunk)
+
     def resample(self, rng: np.random.Generator) -> "GrainSample":
         """One candidate per grain by systematic resampling (k = 1, unit weights)."""
         if self.k == 1:

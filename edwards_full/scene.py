@@ -9,7 +9,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, Mapping
 
 from .errors import SceneError
 from .fabric import FABRIC_KINDS
@@ -17,6 +17,51 @@ from .fabric import FABRIC_KINDS
 __all__ = ["Fabric", "Stress", "Scene", "Symmetry", "SceneError", "SYMMETRY_LEVELS"]
 
 Protocol = Literal["exact", "paper"]
+
+
+#: the coordination of every scene before the mix: four contacts per grain
+FOUR_CONTACTS: tuple[tuple[int, float], ...] = ((4, 1.0),)
+
+
+def _coordination_pairs(value: Any) -> tuple[tuple[int, float], ...]:
+    """A coordination distribution (mapping z -> p, ``Coordination`` or pairs) as sorted (z, p) pairs.
+
+    Validated by :class:`edwards_full.zfabric.Coordination` (z in 3..6, p >= 0 summing to 1); a
+    tuple keeps the frozen scene hashable.
+    """
+    from .zfabric import Coordination, FabricError
+
+    if value == FOUR_CONTACTS:
+        return FOUR_CONTACTS
+    if isinstance(value, Coordination):
+        value = value.probabilities
+    elif isinstance(value, (tuple, list)):
+        try:
+            value = dict(value)
+        except (TypeError, ValueError):
+            raise SceneError(f"coordination must map z to a probability, got {value!r}") from None
+    try:
+        law = Coordination(value)
+    except FabricError as err:
+        raise SceneError(f"bad coordination: {err}") from None
+    return tuple((int(z), float(p)) for z, p in law.probabilities.items())
+
+
+def _check_mix(scene: "Scene") -> None:
+    """A coordination mix needs a z-contact fabric kind, and every z possible at its exclusion."""
+    from .zfabric import FabricError
+
+    kind = FABRIC_KINDS[scene.fabric.kind] if isinstance(scene.fabric, Fabric) else None
+    if kind is None or kind.z_fabric is None or scene.fabric.is_quartered:
+        raise SceneError(f"coordination {dict(scene.coordination)}: a {scene.fabric.kind!r} fabric keeps contact j "
+                         "in quadrant j, a four-contact construction; a mix needs kind 'isotropic' or 'anisotropic' "
+                         "with quartered=False")
+    zf = kind.z_fabric(scene.fabric)
+    for z, _ in scene.coordination:
+        try:
+            zf.check(z)
+        except FabricError as err:
+            raise SceneError(f"coordination {dict(scene.coordination)}: {err}") from None
 
 
 # Symmetry levels, from the smallest model to the largest.  Each level names
@@ -184,6 +229,12 @@ class Scene:
         so the output fabric equals the scene's; ``paper``: angles and loads are
         drawn together, unstable grains discarded, and attempted angles weighted
         so that the collapsed P_theta of the stable grains is flat (Sec. II.G).
+    coordination : mapping of z -> probability, optional
+        The coordination distribution P(z), z in 3..6 (e.g. ``{"3": 0.2, "4": 0.6, "5": 0.2}``);
+        default ``{"4": 1}``, the paper's four contacts per grain (and then omitted from the
+        scene's JSON, so four-contact files are unchanged).  A mix needs a fabric kind with
+        z-contact grains (``isotropic``, or ``anisotropic`` with ``quartered=False``), every z
+        possible at its exclusion, and the method ``full-z``.
 
     Examples
     --------
@@ -197,8 +248,10 @@ class Scene:
     fabric: Fabric = field(default_factory=Fabric)
     stress: Stress = field(default_factory=Stress)
     protocol: Protocol = "exact"
+    coordination: Any = FOUR_CONTACTS
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "coordination", _coordination_pairs(self.coordination))
         if not isinstance(self.fabric, Fabric):
             raise SceneError("scene fabric must be a Fabric")
         if not isinstance(self.stress, Stress):
@@ -207,6 +260,25 @@ class Scene:
             raise SceneError(f"fabric protocol {self.protocol!r} is unknown; choose exact or paper")
         if self.protocol == "paper" and not self.fabric.is_quartered:
             raise SceneError("the paper protocol weights attempted angles per quadrant; it needs a quartered fabric")
+        if self.is_mixed:
+            _check_mix(self)
+
+    # -- coordination -----------------------------------------------------
+    @property
+    def is_mixed(self) -> bool:
+        """True unless every grain has four contacts (the paper's scene, and every file before the mix)."""
+        return self.coordination != FOUR_CONTACTS
+
+    @property
+    def coordination_law(self):
+        """The coordination distribution as a :class:`~edwards_full.zfabric.Coordination`."""
+        from .zfabric import Coordination
+
+        return Coordination(dict(self.coordination))
+
+    @property
+    def mean_z(self) -> float:
+        return float(sum(z * p for z, p in self.coordination))
 
     # -- symmetry ---------------------------------------------------------
     def symmetry(self) -> Symmetry:
@@ -215,7 +287,10 @@ class Scene:
 
     # -- serialisation ----------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        return {"fabric": asdict(self.fabric), "stress": asdict(self.stress), "protocol": self.protocol}
+        out = {"fabric": asdict(self.fabric), "stress": asdict(self.stress), "protocol": self.protocol}
+        if self.is_mixed:  # omitted at {"4": 1}: the files and identity references of four-contact scenes
+            out["coordination"] = {str(z): p for z, p in self.coordination}
+        return out
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -224,7 +299,7 @@ class Scene:
     def from_dict(cls, data: dict[str, Any]) -> "Scene":
         if not isinstance(data, dict):
             raise SceneError("a scene must be a JSON object with fabric, stress and protocol")
-        unknown = set(data) - {"fabric", "stress", "protocol"}
+        unknown = set(data) - {"fabric", "stress", "protocol", "coordination"}
         if unknown:
             raise SceneError(f"unknown scene field(s): {sorted(unknown)}")
         try:
@@ -232,7 +307,8 @@ class Scene:
             stress = Stress(**data.get("stress", {}))
         except TypeError as err:  # unknown keyword
             raise SceneError(f"bad scene field: {err}") from None
-        return cls(fabric=fabric, stress=stress, protocol=data.get("protocol", "exact"))
+        return cls(fabric=fabric, stress=stress, protocol=data.get("protocol", "exact"),
+                   coordination=data.get("coordination", FOUR_CONTACTS))
 
     @classmethod
     def from_json(cls, text: str) -> "Scene":

@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .population import GrainSample
 
 __all__ = ["Solver", "Rule", "METHODS", "MethodRegistry", "solver_class", "solver_for", "check_method",
-           "make_statics", "StoredLaw", "SolutionLaw", "stress_control"]
+           "make_statics", "StoredLaw", "SolutionLaw", "stress_control", "mix_refusal"]
 
 
 # -- declarative method rules ----------------------------------------------------------------------
@@ -85,6 +85,18 @@ RESCALE_NEEDS_ISOTROPIC_STRESS = Rule(
     lambda scene, cfg: cfg.stress_control != "rescale" or scene.stress.isotropic,
     lambda scene, cfg: "flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'",
     ConfigError)
+
+
+def mix_refusal(scene: Scene, config: "SolverConfig", candidate_loads: bool) -> str:
+    """Why a four-contact method refuses a coordination mix, and what to use instead (one line)."""
+    mix = {str(z): p for z, p in scene.coordination}
+    if candidate_loads:
+        return (f"method {config.method!r} draws loads on four-contact grains; the coordination mix {mix} is "
+                "solved by method 'full-z' (candidates on each grain's force cone)")
+    return (f"method {config.method!r} (the MSTE) cannot solve the coordination mix {mix}: its attempted-load "
+            "construction draws a grain's loads and reads its forces off them, which the loads fix only for "
+            "z = 4 (for z = 5, 6 they leave z - 4 directions free, for z = 3 they are constrained to one ray); "
+            "use method 'full-z'")
 
 
 # -- the law stored in a solution file --------------------------------------------------------------
@@ -144,6 +156,8 @@ class Solver(ABC):
     supports_extrapolation: ClassVar[bool] = False
     #: the state class (with ``to_checkpoint`` and ``from_checkpoint``)
     state_type: ClassVar[type]
+    #: the method solves grains of any coordination (a scene with a mix); the others refuse a mix
+    coordination_mix: ClassVar[bool] = False
 
     scene: Scene
     config: "SolverConfig"
@@ -155,6 +169,8 @@ class Solver(ABC):
     @classmethod
     def check(cls, scene: Scene, config: "SolverConfig") -> None:
         """Raise the first rule that (scene, config) breaks, naming it (SceneError / ConfigError)."""
+        if scene.is_mixed and not cls.coordination_mix:
+            raise SceneError(mix_refusal(scene, config, cls.candidate_loads))
         for rule in cls.rules:
             rule.check(scene, config)
 
@@ -266,6 +282,7 @@ METHODS = MethodRegistry({
     "full": "edwards_full.full:FullSolver",
     "msa-1": "edwards_full.msa:MSASolver",
     "msa-2": "edwards_full.msa:MSASolver",
+    "full-z": "edwards_full.zfull:ZFullSolver",
 })
 
 
