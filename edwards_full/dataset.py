@@ -52,7 +52,7 @@ def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.nda
     sym = scene.symmetry()
     if sym.level == "isotropic":
         sym = Symmetry("reflect")
-    red = sym.reduce(sample.theta).ravel()
+    red = sym.reduce(sample.contact_angles())
     edges = np.linspace(0.0, sym.period, N_THETA_BINS + 1)
     counts, _ = np.histogram(red, bins=edges)
     c = _centers(edges)
@@ -104,7 +104,7 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_f, _, _ = o.pdf_f
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
-    t_rep = np.repeat(o.sample.t.ravel(), 4)
+    t_rep = o.sample.contact_t()
     return {"f": variable("f", _centers(GRIDS["f_edges"])), "P_f": variable("P_f", P_f),
             "fx": variable("fx", _centers(GRIDS["fx_edges"])), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),
@@ -132,6 +132,24 @@ def _grain_factor(o: _Observed) -> dict[str, xr.Variable]:
 def _fabric(o: _Observed) -> dict[str, xr.Variable]:
     th_c, p_th = theta_law(o.sample, o.scene)
     return {"theta_red": variable("theta_red", th_c), "P_theta": variable("P_theta", p_th)}
+
+
+def _coordination(o: _Observed) -> dict[str, xr.Variable]:
+    """Per-z outputs, where the solver has them (:meth:`edwards_full.solver.Solver.per_z_outputs`)."""
+    per = o.sol.solver.per_z_outputs(o.res.pooled)
+    if per is None:
+        return {}
+    zs = list(per["mean_force"])
+    edges = GRIDS["f_edges"]
+    hist = o.sample.force_halves_by_z(edges.size - 1, 1.0 / (edges[1] - edges[0])).sum(axis=1)  # (n_z, nb + 1)
+    P_f_z = hist[:, :-1] / (hist.sum(axis=1, keepdims=True) * np.diff(edges))
+    counts = o.sol.solver.grains.counts
+    return {"z": variable("z", np.array(zs, dtype=np.int64)),
+            "P_z": variable("P_z", np.array([per["coordination"][z] for z in zs])),
+            "n_grains_z": variable("n_grains_z", np.array([counts[z] for z in zs], dtype=np.int64)),
+            "P_f_z": variable("P_f_z", P_f_z),
+            "mean_F_ratio_z": variable("mean_F_ratio_z", np.array([per["mean_force"][z] for z in zs])),
+            "ess_z": variable("ess_z", np.array([per["ess"][z] for z in zs]))}
 
 
 def _law(o: _Observed) -> dict[str, xr.Variable]:
@@ -218,7 +236,7 @@ def _attrs(o: _Observed) -> dict[str, Any]:
 
 
 #: the groups, in the order of schema.SOLUTION
-GROUPS = (_forces, _loads, _grain_factor, _fabric, _law, _fits, _history)
+GROUPS = (_forces, _loads, _grain_factor, _fabric, _coordination, _law, _fits, _history)
 
 
 def build_dataset(sol: "Solution") -> xr.Dataset:

@@ -135,7 +135,7 @@ SOLUTION: tuple[Group, ...] = (
                required=True),
         Name("P_fx", ("fx",), "PDF of f_x", required=True),
         Name("mean_F_t1", (), "<F/t> over the solution's contacts: <F> at t = 1 (paper: 0.39)", "force"),
-        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics"),
+        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics (<z>/2 for a coordination mix)"),
     )),
     Group("Loads", "Loads per grain, on the axes and on rotated axes.", (
         _coord("rotation", "axis rotation", "radian", grid="0, pi/6, pi/4", required=True),
@@ -162,6 +162,20 @@ SOLUTION: tuple[Group, ...] = (
         _coord("theta_red", "reduced contact angle", "radian",
                grid=f"centres of {N_THETA_BINS} bins on the scene's reduced domain ([0, pi/2] for an isotropic scene)"),
         Name("P_theta", ("theta_red",), "collapsed angle law of the output grains over the target (1 = exact)"),
+    )),
+    Group("Coordination", "Per coordination number z, written by the method `full-z` (a scene's coordination "
+          "mix; absent from four-contact methods' files).  Forces in units of the overall <F>, so the P_f_z "
+          "of every z share one axis and the mean of P_f_z is mean_F_ratio_z.", (
+        _coord("z", "coordination number (contacts per grain)", grid="the scene's z with P(z) > 0, ascending"),
+        Name("P_z", ("z",), "coordination distribution P(z) of the grains"),
+        Name("n_grains_z", ("z",), "grains with z contacts in the population", "grains",
+             note="n P(z) rounded by largest remainder"),
+        Name("P_f_z", ("z", "f"), "PDF of f = F/<F> over the contacts of z-grains",
+             attrs={"estimator": "weighted histogram"}, note="f in units of the overall <F>"),
+        Name("mean_F_ratio_z", ("z",), "<F> on the contacts of z-grains over <F> of all contacts",
+             note="from every pooled candidate"),
+        Name("ess_z", ("z",), "mean per-grain effective sample size fraction of the z-grains' weights",
+             note="plain (not jackknifed) weights, pooled iterations"),
     )),
     Group("The law", "The solution's P(F | theta) itself, for tools that recompute Upsilon from it "
           "(`edwards_full.io.density_from_dataset` rebuilds it).", (
@@ -251,6 +265,8 @@ SOLUTION: tuple[Group, ...] = (
         Attr("u_var", "full solver: weighted variance of u"),
         Attr("k", "full solver: candidate loads per grain"),
         Attr("proposal", "full solver: the proposal of the candidates' t"),
+        Attr("coordination", "full-z: the coordination distribution P(z) (JSON; the scene holds it too)"),
+        Attr("u_moments_z", "full-z: per z, the weighted mean and variance of u of the last iteration (JSON)"),
     )),
 )
 
@@ -272,6 +288,7 @@ CHECKPOINT: tuple[Group, ...] = (
         Attr("scale, x_tail, tail_slope, bw, n_eff, x_max, period, symmetry",
              "full solver: the law's fields (bw: the two bandwidths, JSON)"),
         Attr("t_mean, t_var, u_mean, u_var", "full solver: the proposal's state"),
+        Attr("u_moments_z", "full-z: the per-z proposal state (JSON)"),
     )),
 )
 

@@ -236,6 +236,12 @@ class Solver(ABC):
         """Method-specific global attributes of the solution file (restart and sampler state)."""
         return {}
 
+    def per_z_outputs(self, sample) -> "dict | None":
+        """Per coordination number: ``coordination`` (z -> P(z)), ``mean_force`` (z -> <F>_z / <F>),
+        ``ess`` (z -> mean per-grain ESS fraction) of the pooled grains; None (the default) for a
+        four-contact method (its files hold no ``Coordination`` group)."""
+        return None
+
     def state_from_checkpoint(self, ds, lam: np.ndarray):
         """The state a checkpoint holds (the state class's codec)."""
         return self.state_type.from_checkpoint(ds, lam)
