@@ -51,7 +51,7 @@ from .scene import Scene
 from .solver import Rule, StoredLaw, stress_control
 from .start import draw_start_forces
 from .weights import Weights
-from .zgrains import ZBlock, ZGrains, ZSample
+from .zgrains import ZBlock, ZGrains, ZSample, _load_coefficients
 
 __all__ = ["ZFullSolver", "ZFullState", "draw_mix_grains"]
 
@@ -159,6 +159,7 @@ class ZFullSolver(FullSolver):
         self.hybrid = self.control == "tilt" and sym.level not in ("isotropic", "quarter-mirror")
         self.target = np.array([scene.stress.w_x, scene.stress.w_y])
         self._theta_red = [sym.reduce(b.theta) for b in statics.blocks]  # per block (n_z, z)
+        self._load_coef = [_load_coefficients(b) for b in statics.blocks]  # w/u = c0 + y . c, (n_z, 2, 1 + d)
         self._rows: list[np.ndarray] | None = None
         self.slice_acceptance: dict[int, float] = {}
 
@@ -243,31 +244,38 @@ class ZFullSolver(FullSolver):
             self._rows = [dens.theta_index(th) for th in self._theta_red]
         lam = np.asarray(state.lam, float)
         tilted = self.control == "tilt" and np.any(lam != 0)
-        Y, U, LW, WX, WY = [], [], [], [], []
+        Y, U, LW, WX, WY, FF = [], [], [], [], [], []
         # pass 1: candidates and their log weights, block by block and chunk by chunk
         for b, cone in enumerate(self.grains.blocks):
             z, n_b = cone.z, cone.n
             y_b, u_b, lw_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
             lx_b, ly_b = np.empty((n_b, k)), np.empty((n_b, k))
+            F_b = np.empty((n_b, k, z))  # the forces, kept for pass 2 (n k <z> doubles)
             props = 0
             for c0 in range(0, n_b, self._chunk(z)):
                 sl = slice(c0, min(c0 + self._chunk(z), n_b))
                 y, p = cone.sample_coords(k, rng, sl)
                 props += p
                 x = cone.coords_to_x(y, sl)
-                ell = cone.loads_per_u(x, sl)  # (m, k, 2): w / u
-                tilt = (ell @ lam) if tilted else None
+                c = self._load_coef[b][sl]
+                lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u, (m, k): linear in y
+                ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+                for j in range(cone.dim):
+                    lx += y[..., j] * c[:, None, 0, 1 + j]
+                    ly += y[..., j] * c[:, None, 1, 1 + j]
+                tilt = (lam[0] * lx + lam[1] * ly) if tilted else None
                 u, logq = self.propose_u(state, z, tilt, x.shape[:2], rng)
                 x *= u[..., None]  # now F
+                F_b[sl] = x
                 logp = dens.log_pdf_rows(x, self._rows[b][sl][:, None, :])
                 lw = self.upsilon_power * logp.sum(axis=-1)
                 if z != 3:
                     lw += (z - 3) * np.log(u)
                 lw -= logq
                 y_b[sl], u_b[sl], lw_b[sl] = y, u, lw
-                lx_b[sl], ly_b[sl] = ell[..., 0] * u, ell[..., 1] * u
+                lx_b[sl], ly_b[sl] = lx * u, ly * u
             self.slice_acceptance[z] = n_b * k / max(props, 1)
-            Y.append(y_b), U.append(u_b), LW.append(lw_b), WX.append(lx_b), WY.append(ly_b)
+            Y.append(y_b), U.append(u_b), LW.append(lw_b), WX.append(lx_b), WY.append(ly_b), FF.append(F_b)
         logw, w_x, w_y, u_all = (np.concatenate(a) for a in (LW, WX, WY, U))
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
@@ -303,7 +311,8 @@ class ZFullSolver(FullSolver):
         sample = ZSample(tuple(blocks))
         if not estimate:
             return state, sample, diag
-        # pass 2: bin the weighted contacts of every candidate on the density grid
+        # pass 2: bin the weighted contacts of every candidate on the density grid, by grid row and
+        # grain parity (the parity split is the driver's residual histogram: no second pass over forces)
         sum_wu = float(np.einsum("ij,ij->", W, u_all))
         mean_F = sum_wu / float(self.grains.n_contacts)  # every grain's weights sum to 1
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
@@ -313,27 +322,35 @@ class ZFullSolver(FullSolver):
         binner.spread_cap = 1 << 62
         n_x = cfg.grid.n_x
         inv_x = 1.0 / (mean_F * binner.x_edges[1])
-        hist = np.zeros(binner.hist.size)
+        counts = np.zeros(binner.n_th * 2 * (n_x + 1))
         w_sum = w2_sum = 0.0
         one_d = self.symmetry.level == "isotropic"
         for b, blk in enumerate(blocks):
+            F_b = FF[b]
+            if growth != 1.0:
+                F_b /= growth
             for c0 in range(0, blk.n, self._chunk(blk.z)):
                 sl = slice(c0, min(c0 + self._chunk(blk.z), blk.n))
-                F = blk.forces(sl)
+                F = F_b[sl]
                 wf = np.broadcast_to(blk.weight[sl, :, None], F.shape).ravel()
                 Ff = F.ravel()
                 ix = np.minimum(Ff * inv_x, n_x).astype(np.intp)
+                group = (np.arange(sl.start, sl.stop) % 2)[:, None, None]  # grain parity
                 th = None
                 if not one_d:
-                    r = np.broadcast_to(self._rows[b][sl][:, None, :], F.shape).ravel()
-                    ix += r * (n_x + 1)
+                    group = group + 2 * self._rows[b][sl][:, None, :]
                     th = np.broadcast_to(self._theta_red[b][sl][:, None, :], F.shape).ravel()[::stride]
-                hist += np.bincount(ix, weights=wf, minlength=hist.size)
+                ix += np.broadcast_to(group * (n_x + 1), F.shape).ravel()
+                counts += np.bincount(ix, weights=wf, minlength=counts.size)
                 w_sum += float(wf.sum())
                 w2_sum += float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
                 binner.add_spread(Ff[::stride], wf[::stride], th)
-        if not np.isfinite(w_sum) or not np.all(np.isfinite(hist)):
+            FF[b] = None
+        if not np.isfinite(w_sum) or not np.all(np.isfinite(counts)):
             raise FloatingPointError("non-finite force or weight passed to the density estimate")
+        counts = counts.reshape(binner.n_th, 2, n_x + 1)
+        hist = counts.sum(axis=1).ravel()
+        sample.cache_halves(counts.sum(axis=0), binner.x_edges[1])
         binner.add_counts(hist, w_sum, w2_sum)
         new_dens = binner.finish(cfg.bandwidth_factor)
         if cfg.damping < 1.0:

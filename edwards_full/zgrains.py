@@ -198,6 +198,15 @@ class ZSample:
     def __post_init__(self) -> None:
         self.blocks = tuple(self.blocks)
         self._loads = None
+        self._halves: tuple[np.ndarray, float] | None = None
+
+    def cache_halves(self, fine: np.ndarray, dx: float) -> None:
+        """Keep the solver's even/odd histogram, shape (2, n_fine + 1), bins of ``dx`` <F> (the last: beyond).
+
+        :meth:`force_halves_histogram` rebins it where its bins refine the asked ones (the solver
+        bins every contact once per iteration; a second pass over the forces would cost as much).
+        """
+        self._halves = (fine, float(dx))
 
     # -- sizes and per-candidate arrays ---------------------------------------------------------------
     @property
@@ -311,6 +320,14 @@ class ZSample:
 
         As :func:`edwards_full.kernels.force_halves_histogram` (the last column: beyond the grid).
         """
+        if self._halves is not None:
+            fine, dx = self._halves
+            r = 1.0 / (inv_width * dx)  # fine bins per asked bin
+            n_fine = fine.shape[1] - 1
+            if abs(r - round(r)) < 1e-9 and round(r) * n_bins <= n_fine:
+                r = int(round(r))
+                inside = fine[:, :n_bins * r].reshape(2, n_bins, r).sum(axis=2)
+                return np.concatenate([inside, fine[:, n_bins * r:].sum(axis=1, keepdims=True)], axis=1)
         return self.force_halves_by_z(n_bins, inv_width).sum(axis=0)
 
     def force_halves_by_z(self, n_bins: int, inv_width: float) -> np.ndarray:
