@@ -45,7 +45,7 @@ from scipy import special
 from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density
 from .errors import ConfigError, KBiasWarning
-from .full import FullSolver, FullState, _mix, _model_symmetry, _tail_slope
+from .full import PILOT_SEED, FullSolver, FullState, _mix, _model_symmetry, _tail_slope
 from .population import GrainSample
 from .scene import Scene
 from .solver import Rule, StoredLaw, stress_control
@@ -194,8 +194,16 @@ class ZFullSolver(FullSolver):
                           moments_from_law(law))
 
     def law_state(self, law: StoredLaw, rng: np.random.Generator) -> ZFullState:
-        return ZFullState(law.density, np.array(law.lam, dtype=float), law.t_mean, law.t_var, law.u_mean,
-                          law.u_var, moments_from_law(law))
+        """The stored law at its own multipliers, with the per-z proposal moments it carries, or fitted
+        by one pilot application of the map on these grains (a fixed generator: ``rng`` is not touched)."""
+        state = ZFullState(law.density, np.array(law.lam, dtype=float), law.t_mean, law.t_var, law.u_mean,
+                           law.u_var, moments_from_law(law))
+        if not state.u_moments:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _, pilot, _ = self.step(state, np.random.default_rng(PILOT_SEED), estimate=False, solve_lambda=False)
+            state.u_moments = {b.z: _moments(b.weight, b.u) for b in pilot.blocks}
+        return state
 
     @classmethod
     def prepare_law(cls, law):
@@ -358,11 +366,7 @@ class ZFullSolver(FullSolver):
         # moments for the next proposal (weights sum to 1 per grain)
         tm = float(np.einsum("ij,ij->", W, t) / n)
         tv = float(np.einsum("ij,ij->", W, t * t) / n - tm * tm)
-        moments = {}
-        for blk in blocks:
-            m1 = float(np.einsum("ij,ij->", blk.weight, blk.u) / blk.n)
-            m2 = float(np.einsum("ij,ij->", blk.weight, blk.u * blk.u) / blk.n)
-            moments[blk.z] = (m1, m2 - m1 * m1)
+        moments = {blk.z: _moments(blk.weight, blk.u) for blk in blocks}
         um = sum_wu / n
         uv = float(np.einsum("ij,ij->", W, u_all * u_all) / n - um * um)
         return ZFullState(new_dens, lam, tm, tv, um, uv, moments), sample, diag
@@ -372,6 +376,13 @@ class ZFullSolver(FullSolver):
         """P(z), P_f of the contacts on z-grains, mean force per z, ESS per z (the ``coordination`` group)."""
         return {"coordination": dict(self.scene.coordination), "mean_force": sample.mean_force_by_z(),
                 "ess": sample.ess_by_z()}
+
+
+def _moments(W: np.ndarray, u: np.ndarray) -> tuple[float, float]:
+    """Weighted mean and variance of u over grains whose weights sum to 1 each."""
+    n = W.shape[0]
+    m1 = float(np.einsum("ij,ij->", W, u) / n)
+    return m1, float(np.einsum("ij,ij->", W, u * u) / n - m1 * m1)
 
 
 def _has_z_fabric(scene: Scene) -> bool:

@@ -214,3 +214,20 @@ def test_anisotropic_mix_under_a_tilt_runs_and_reaches_the_stress():
     assert sol.solver.symmetry.level == "reflect" and sol.solver.control == "tilt"
     assert isinstance(sol.sample, ZSample)
     assert sol.sample.load_ratio() == pytest.approx(0.55 / 0.45, rel=0.02)
+
+
+def test_sample_of_a_mix_solution(tmp_path, mix_solutions):
+    """Fresh grains of a mix's law (``sample``): P_st integrates to 1 over its grid; the four-contact
+    statistics are refused in one line."""
+    from edwards_full.errors import SamplingError
+    from edwards_full.sampling import sample
+
+    path = mix_solutions["exponential"].to_netcdf(tmp_path / "mix.nc")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ds = sample(path, 1_000, 1, stats=["pst"], chunk=500, threads=1)
+    ds_, dt = (float(np.diff(ds[c].values)[0]) for c in ("pst_s", "pst_t"))
+    mass = float(ds["P_st_fine"].sum()) * ds_ * dt + float(ds["pst_outside"]) / 1_000
+    assert mass == pytest.approx(1.0, abs=1e-9)
+    with pytest.raises(SamplingError, match="four-contact"):
+        sample(path, 1_000, 1, stats=["pair"], chunk=500, threads=1)

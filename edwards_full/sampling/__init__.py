@@ -188,6 +188,10 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         except NotASolutionError as err:
             raise SamplingError(str(err)) from None
     law = law_from_dataset(solution_ds)
+    four_contact = [s for s in names if s != "pst"]
+    if law.scene.is_mixed and four_contact:  # their accumulators read (n, k, 4) forces and angles
+        raise SamplingError(f"statistic(s) {', '.join(four_contact)} are defined on four-contact grains; a "
+                            f"solution with a coordination mix {dict(law.scene.coordination)} supports 'pst'")
     if solver_class(law.method).candidate_loads:
         from dataclasses import replace
 

@@ -48,8 +48,9 @@ class Block:
 
     def __init__(self, law: "Law", grains: GrainSample, sl: slice) -> None:
         self.law = law
-        self.statics = grains.statics.subset(sl)
-        self.s, self.t, self.W = grains.s[sl], grains.t[sl], grains.weight[sl]
+        self.grains = grains.subset(sl)  # a GrainSample, or a mix's ZSample (per-z blocks)
+        self.statics = self.grains.statics
+        self.s, self.t, self.W = self.grains.s, self.grains.t, self.grains.weight
         self.theta = self.statics.theta
         self._F = None
 
@@ -65,7 +66,7 @@ class Block:
     def F(self) -> np.ndarray:
         """Contact forces, shape (n, k, 4)."""
         if self._F is None:
-            self._F = self.statics.forces(self.s, self.t)
+            self._F = self.grains.forces()
         return self._F
 
     @property
