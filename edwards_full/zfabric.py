@@ -32,7 +32,8 @@ import numpy as np
 
 from .cone import Z_MAX, Z_MIN
 
-__all__ = ["Coordination", "ZFabric", "FabricError", "stability_acceptance", "sample_angles", "sample_mix",
+__all__ = ["EmpiricalZFabric", "register_empirical_fabric",
+           "Coordination", "ZFabric", "FabricError", "stability_acceptance", "sample_angles", "sample_mix",
            "MIN_ACCEPTANCE"]
 
 TWO_PI = 2.0 * math.pi
@@ -195,6 +196,10 @@ class ZFabric:
     def to_dict(self) -> dict[str, Any]:
         return {"kind": self.kind, "exclusion": self.exclusion, "epsilon": self.epsilon, "phi": self.phi}
 
+    def draw(self, z: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        """``n`` grains' z angles (:func:`sample_angles`)."""
+        return sample_angles(self, z, n, rng)
+
 
 def stability_acceptance(z: int, exclusion: float) -> float:
     """Probability that uniform angles with the steric exclusion leave no gap >= pi.
@@ -312,4 +317,89 @@ def sample_mix(fabric: ZFabric, coordination: Coordination, n: int, rng: np.rand
     """
     for z in coordination.zs:
         fabric.check(z)
-    return {z: sample_angles(fabric, z, m, rng) for z, m in coordination.counts(n).items() if m > 0}
+    return {z: fabric.draw(z, m, rng) for z, m in coordination.counts(n).items() if m > 0}
+
+
+class EmpiricalZFabric:
+    """The grains of a packing as a fabric: each drawn grain is a packing grain's z angles.
+
+    Grains are drawn with replacement from the bank of each z, then turned by a uniform rotation
+    (``rotate=True``: the packing's geometry with its orientation forgotten, an isotropic fabric)
+    or, with ``rotate=False``, by the reflections x -> -x and y -> -y, each with probability 1/2
+    (the symmetry a packing under axis-aligned stress keeps), so a finite packing gives as many
+    grains as a solve needs.  Grains that cannot stand (a gap of pi or more) are dropped when
+    the bank is made (:attr:`dropped`).
+
+    Parameters
+    ----------
+    angles : mapping of z -> ndarray, shape (m_z, z)
+        Each grain's contact angles (radians), z in 3..6.
+    rotate : bool
+    name : str
+    """
+
+    def __init__(self, angles: Mapping[int, np.ndarray], rotate: bool = True, name: str = "empirical") -> None:
+        from .cone import gap_margin, GAP_TOL
+
+        self.name, self.rotate = name, bool(rotate)
+        self.angles: dict[int, np.ndarray] = {}
+        self.dropped: dict[int, int] = {}
+        for z, th in sorted(angles.items()):
+            z = int(z)
+            th = np.sort(np.mod(np.asarray(th, float).reshape(-1, z), TWO_PI), axis=1)
+            if not Z_MIN <= z <= Z_MAX or th.shape[0] == 0:
+                continue
+            ok = gap_margin(th) > GAP_TOL
+            self.angles[z], self.dropped[z] = th[ok], int((~ok).sum())
+        if not self.angles:
+            raise FabricError(f"empirical fabric {name!r}: no grains with 3..6 contacts")
+
+    @classmethod
+    def from_contacts(cls, contacts, rotate: bool = True, name: str = "empirical") -> "EmpiricalZFabric":
+        """From a packing's contacts (an object with ``grain_angles(z)``, as ``edwards_full.contacts.Contacts``)."""
+        return cls({z: contacts.grain_angles(z) for z in range(Z_MIN, Z_MAX + 1)}, rotate, name)
+
+    def coordination(self) -> Coordination:
+        """The bank's P(z) over z = 3..6 (grains with other z are not in the bank)."""
+        total = sum(len(a) for a in self.angles.values())
+        return Coordination({z: len(a) / total for z, a in self.angles.items() if len(a)})
+
+    def check(self, z: int) -> float:
+        if int(z) not in self.angles or len(self.angles[int(z)]) == 0:
+            raise FabricError(f"empirical fabric {self.name!r} has no grains with z = {z} (it has "
+                              f"{ {k: len(v) for k, v in self.angles.items()} })")
+        return 1.0
+
+    def draw(self, z: int, n: int, rng: np.random.Generator) -> np.ndarray:
+        self.check(z)
+        bank = self.angles[int(z)]
+        th = bank[rng.integers(0, bank.shape[0], n)]
+        if self.rotate:
+            th = th + rng.random((n, 1)) * TWO_PI
+        else:
+            flip_x = rng.random((n, 1)) < 0.5  # x -> -x: theta -> pi - theta
+            flip_y = rng.random((n, 1)) < 0.5  # y -> -y: theta -> -theta
+            th = np.where(flip_x, np.pi - th, th)
+            th = np.where(flip_y, -th, th)
+        return np.sort(np.mod(th, TWO_PI), axis=1)
+
+
+def register_empirical_fabric(fabric: EmpiricalZFabric) -> str:
+    """Make ``fabric`` a fabric kind (named ``fabric.name``) that scenes can use; returns the name.
+
+    Its four-contact draw (the methods ``full``, ``msa-*``) takes the bank's z = 4 grains; its
+    z-law (``full-z``) every z.  The kind's symmetry: the 1-D model under isotropic stress when
+    the grains are rotated, otherwise the reflect level.
+    """
+    from .fabric import FABRIC_KINDS, FabricKind, _no_cos2
+
+    def symmetry(f, iso_stress: bool) -> str:
+        return "isotropic" if (fabric.rotate and iso_stress) else "reflect"
+
+    FABRIC_KINDS.register(FabricKind(
+        fabric.name, f"the grains of a packing ({ {z: len(a) for z, a in fabric.angles.items()} } grains by z), "
+        + ("uniformly rotated" if fabric.rotate else "randomly reflected"),
+        draw=lambda f, n, rng: fabric.draw(4, n, rng), symmetry=symmetry, quartered=lambda f: False,
+        density=lambda f, theta: np.ones_like(np.asarray(theta, float)), validate=_no_cos2,
+        forced={"quartered": False}, z_fabric=lambda f: fabric))
+    return fabric.name

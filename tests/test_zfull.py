@@ -231,3 +231,30 @@ def test_sample_of_a_mix_solution(tmp_path, mix_solutions):
     assert mass == pytest.approx(1.0, abs=1e-9)
     with pytest.raises(SamplingError, match="four-contact"):
         sample(path, 1_000, 1, stats=["pair"], chunk=500, threads=1)
+
+
+def test_empirical_fabric_of_isotropic_grains_gives_the_isotropic_solution(mix_solutions):
+    """An empirical fabric whose bank is drawn from the isotropic fabric (then rotated at random, as a
+    packing's grains would be) is that fabric: P_f within 3 noise floors of the isotropic scene's."""
+    from edwards_full.fabric import FABRIC_KINDS
+    from edwards_full.zfabric import EmpiricalZFabric, register_empirical_fabric
+
+    rng = np.random.default_rng(SEED + 9)
+    bank = EmpiricalZFabric(sample_mix(ZFabric(exclusion=0.86), Coordination(MIX), 20_000, rng), name="test-bank")
+    assert bank.coordination().probabilities == pytest.approx({3: 0.14, 4: 0.62, 5: 0.20, 6: 0.04})
+    name = register_empirical_fabric(bank)
+    only4 = register_empirical_fabric(EmpiricalZFabric({4: bank.angles[4]}, name="test-bank-z4"))
+    try:
+        with pytest.raises(SceneError, match="no grains with z = 3"):
+            Scene(fabric=Fabric(kind=only4), coordination={"3": 0.5, "4": 0.5})
+        ref = mix_solutions["exponential"]
+        scene = Scene(fabric=Fabric(kind=name), coordination=MIX)
+        assert scene.symmetry().level == "isotropic"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = solve(scene, ref.config, seed=SEED + 1)
+        (pa, fa), (pb, fb) = floor_of(ref.sample), floor_of(sol.sample)
+        assert l1_distance(pa, pb, E) < 3 * same_law_scale(fa, fb)
+    finally:
+        FABRIC_KINDS.unregister("test-bank")
+        FABRIC_KINDS.unregister("test-bank-z4")
