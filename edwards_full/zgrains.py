@@ -315,6 +315,14 @@ class ZSample:
         w = self.weight
         return float(np.sum(w * wx) / np.sum(w * wy))
 
+    @property
+    def pf_halves(self) -> np.ndarray | None:
+        """The residual's even/odd histogram on the driver's grid (160 bins of 0.05 on [0, 8], plus the
+        overflow), where the solver binned it in its own pass; else None."""
+        if self._halves is None:
+            return None
+        return self.force_halves_histogram(160, 20.0)
+
     def force_halves_histogram(self, n_bins: int, inv_width: float, chunk: int | None = None) -> np.ndarray:
         """Weighted histogram of f = F/<F> of the even and the odd grains of each block, shape (2, n_bins + 1).
 
