@@ -104,14 +104,78 @@ def run(row: str, grains: int, seed: int, k: int = 32) -> dict:
     return out
 
 
-def empirical_rows(contacts_path: str | Path) -> None:
-    """Hook for the comparison with a packing (its P(z) and forces, the empirical fabric).
+def measured_by_z(contacts) -> dict[str, np.ndarray]:
+    """A packing's f = F/<F> over all contacts and over the contacts of z-grains (z = 3..6).
 
-    Needs the packings' contacts files (branch ``packings``, the ``jammed_packings`` study), which are
-    not in this repository yet: this raises until they are.
+    ``contacts``: an object with ``force`` and ``coordination()`` (the z of both grains of every
+    contact), as ``edwards_full.contacts.Contacts`` (branch ``packings``).  A contact counts once per
+    z-grain it touches (the theory's P_f is over the contacts of grains); f in units of the mean over
+    all contacts, as the solutions' P_f_z.
     """
-    raise NotImplementedError("the empirical comparison needs the packings' contacts files (jammed_packings "
-                              f"study), not in this repository yet; asked for {contacts_path}")
+    F = np.asarray(contacts.force, float)
+    zi, zj = contacts.coordination()
+    f = F / F.mean()
+    out = {"all": f}
+    for z in range(3, 7):
+        out[str(z)] = np.concatenate([f[zi == z], f[zj == z]])
+    return out
+
+
+def _against(f_measured: np.ndarray, pf_model: np.ndarray) -> dict:
+    """L1 (histogram on the residual grid), KS (against the model's CDF on that grid), P(f < 0.1) and the
+    tail rate of the measured forces (count-weighted log-linear fit over 1.5 < f < 4, as the model's)."""
+    h, _ = np.histogram(f_measured, bins=EDGES)
+    dens = h / (f_measured.size * np.diff(EDGES))
+    cdf_model = np.concatenate([[0.0], np.cumsum(pf_model * np.diff(EDGES))])
+    fs = np.sort(f_measured[f_measured < EDGES[-1]])
+    ecdf = np.arange(1, fs.size + 1) / f_measured.size
+    ks = float(np.max(np.abs(ecdf - np.interp(fs, EDGES, cdf_model)))) if fs.size else float("nan")
+    tail = fit_tail(CENTRES, dens, float(f_measured.size))
+    return {"L1": l1_distance(dens, pf_model, EDGES), "KS": ks, "n": int(f_measured.size),
+            "measured P_f(f<0.1)": float(np.mean(f_measured < 0.1)),
+            "measured tail rate": float(tail.get("kappa", np.nan)), "measured mean f": float(f_measured.mean())}
+
+
+def empirical_rows(contacts, grains: int, seeds, exclusion: float = 0.86) -> list[dict]:
+    """The theory against a packing: {z = 4 only, the packing's P(z)} x {uniform angles at pi/3, at the
+    packing's exclusion, the packing's own grains (the empirical fabric)}, method full-z.
+
+    Each row: the solution's P_f (all contacts) and P_f_z against the packing's (:func:`measured_by_z`):
+    L1, KS, P_f(f < 0.1), tail rate, mean force per z.  Needs the packings' contacts (the
+    ``jammed_packings`` study, branch ``packings``): not in this repository yet, so not run here.
+    """
+    from edwards_full.zfabric import EmpiricalZFabric, register_empirical_fabric
+
+    bank = EmpiricalZFabric.from_contacts(contacts, rotate=True, name="packing")
+    register_empirical_fabric(bank)
+    pz = {str(z): p for z, p in bank.coordination().probabilities.items()}
+    measured = measured_by_z(contacts)
+    rows = []
+    for cname, coord in (("z4 only", {"4": 1.0}), ("packing P(z)", pz)):
+        for fname, fabric in (("uniform pi/3", Fabric(kind="isotropic")),
+                              (f"uniform {exclusion:.3g}", Fabric(kind="isotropic", exclusion=exclusion)),
+                              ("empirical", Fabric(kind="packing"))):
+            try:
+                scene = Scene(fabric=fabric, coordination=coord)
+            except Exception as err:  # e.g. z = 6 at pi/3: say so in the row
+                rows.append({"coordination": cname, "fabric": fname, "refused": str(err)})
+                continue
+            for seed in seeds:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    sol = solve(scene, SolverConfig(method="full-z", n_grains=grains), seed=seed)
+                pf, _, _ = _pf_and_halves(sol.sample, EDGES)
+                s = sol.sample
+                hist = s.force_halves_by_z(EDGES.size - 1, 1.0 / (EDGES[1] - EDGES[0])).sum(axis=1)
+                row = {"coordination": cname, "fabric": fname, "seed": seed, "grains": grains,
+                       "all": {**_against(measured["all"], pf), **_summary(pf, np.nan, 1e6)},
+                       "mean_force_ratio": {str(z): v for z, v in s.mean_force_by_z().items()},
+                       "measured mean force ratio": {z: float(measured[z].mean()) for z in "3456" if measured[z].size}}
+                for z, h in zip(s.zs, hist):
+                    if measured[str(z)].size:
+                        row[f"z{z}"] = _against(measured[str(z)], h[:-1] / (h.sum() * np.diff(EDGES)))
+                rows.append(row)
+    return rows
 
 
 # -- tables ------------------------------------------------------------------------------------------------
