@@ -141,9 +141,10 @@ class SolverConfig:
 
     Parameters
     ----------
-    method : {"full", "msa-1", "msa-2"}
-        The full transport solver (exact structure factor) or the MSTE with
-        the paper's sampling method 1 or 2.
+    method : {"full", "msa-1", "msa-2", "full-z"}
+        The full transport solver (exact structure factor), the MSTE with
+        the paper's sampling method 1 or 2, or the full solver on each grain's
+        force cone (any coordination mix, :mod:`edwards_full.zfull`).
     n_grains : int
         Grains in the population (>= 1).
     k : int

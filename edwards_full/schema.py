@@ -239,7 +239,7 @@ SOLUTION: tuple[Group, ...] = (
         Attr("title", "edwards_full solution (METHOD, PROTOCOL protocol)"),
         Attr("history", "edwards-full solve, seed SEED"),
         Attr("source", "edwards_full VERSION"),
-        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2)", True),
+        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2, full-z)", True),
         Attr("fabric_protocol", "exact or paper", True),
         Attr("scene", "the scene as a JSON string (Scene.from_json reads it)", True),
         Attr("config", "the solver settings as a JSON string (SolverConfig.from_json reads it)"),
