@@ -201,7 +201,7 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
                required=True, bounds=True, **_norm("|F_x|/<|F_x|>, <|F_x|> the global attribute mean_Fx")),
         Name("P_fx", ("fx",), "PDF of f_x", required=True),
         Name("mean_F_t1", (), "<F/t> over the solution's contacts: <F> at t = 1 (paper: 0.39)", **IN_FORCE),
-        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics"),
+        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics (<z>/2 for a coordination mix)"),
     )),
     Group("Loads", "Loads per grain, on the axes and on rotated axes.", (
         _coord("rotation", "axis rotation", "radian", grid="0, pi/6, pi/4", required=True),
@@ -237,9 +237,24 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
                   "iterations' repeats of a grain once (exact protocol)"),
         Name("P_theta_target", ("theta_red",), "what P_theta should be under the scene's protocol",
              note="paper protocol: 1; exact protocol: the stable grains of an independent draw of the fabric "
-                  "(4 per solver grain, 20 000 to 200 000; seed [seed, 11]): steric exclusion makes it non-uniform"),
+                  "(4 per solver grain, 20 000 to 200 000; seed [seed, 11]): steric exclusion makes it non-uniform; "
+                  "NaN for a coordination mix (not drawn yet)"),
         Name("P_theta_target_err", ("theta_red",), "Monte Carlo standard error of P_theta_target",
              note="0 for the paper protocol"),
+    )),
+    Group("Coordination", "Per coordination number z, written by the method `full-z` (a scene's coordination "
+          "mix; absent from four-contact methods' files).  Forces in units of the overall <F>, so the P_f_z "
+          "of every z share one axis and the mean of P_f_z is mean_F_ratio_z.", (
+        _coord("z", "coordination number (contacts per grain)", grid="the scene's z with P(z) > 0, ascending"),
+        Name("P_z", ("z",), "coordination distribution P(z) of the grains"),
+        Name("n_grains_z", ("z",), "grains with z contacts in the population (a count)", "1",
+             note="n P(z) rounded by largest remainder"),
+        Name("P_f_z", ("z", "f"), "PDF of f = F/<F> over the contacts of z-grains",
+             attrs={"estimator": "weighted histogram"}, note="f in units of the overall <F>"),
+        Name("mean_F_ratio_z", ("z",), "<F> on the contacts of z-grains over <F> of all contacts",
+             note="from every pooled candidate"),
+        Name("ess_z", ("z",), "mean per-grain effective sample size fraction of the z-grains' weights",
+             note="plain (not jackknifed) weights, pooled iterations"),
     )),
     Group("The law", "The solution's P(F | theta) itself, for tools that recompute Upsilon from it "
           "(`edwards_full.io.density_from_dataset` rebuilds it).", (
@@ -308,7 +323,7 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
         Attr("Conventions", "CF-1.8"),
         Attr("title", "edwards_full solution (METHOD, PROTOCOL protocol)"),
         *_PROVENANCE,
-        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2)", True),
+        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2, full-z)", True),
         Attr("fabric_protocol", "exact or paper", True),
         Attr("scene", "the scene as a JSON string (Scene.from_json reads it)", True),
         Attr("config", "the solver settings as a JSON string (SolverConfig.from_json reads it)"),
@@ -334,6 +349,8 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
         Attr("u_var", "full solver: weighted variance of u"),
         Attr("k", "full solver: candidate loads per grain"),
         Attr("proposal", "full solver: the proposal of the candidates' t"),
+        Attr("coordination", "full-z: the coordination distribution P(z) (JSON; the scene holds it too)"),
+        Attr("u_moments_z", "full-z: per z, the weighted mean and variance of u of the last iteration (JSON)"),
     )),
 ))
 
@@ -355,6 +372,7 @@ CHECKPOINT: tuple[Group, ...] = (
         Attr("scale, x_tail, tail_slope, bw, n_eff, x_max, period, symmetry",
              "full solver: the law's fields (bw: the two bandwidths, JSON)"),
         Attr("t_mean, t_var, u_mean, u_var", "full solver: the proposal's state"),
+        Attr("u_moments_z", "full-z: the per-z proposal state (JSON)"),
     )),
 )
 
