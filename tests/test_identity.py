@@ -78,6 +78,10 @@ def test_checkpoint_is_identical_to_the_reference(tmp_path):
     assert_identical(_written(path), _stored("checkpoint.nc"))
 
 
-def test_sample_file_is_identical_to_the_reference(main_files):
-    # drawn from this run's full solution, itself checked above: a sampler change alone shows here
-    assert_identical(_strip(ref.make_sample(main_files / "full.nc")), _stored("sample.nc"))
+def test_sample_file_is_identical_to_the_reference(main_files, tmp_path):
+    # drawn from this run's full solution, itself checked above: a sampler change alone shows here.
+    # Compared as written (the file a user gets: the encoder drops the bounds' own units, per CF)
+    from edwards_full.io import write
+
+    write(ref.make_sample(main_files / "full.nc"), tmp_path / "sample.nc")
+    assert_identical(_written(tmp_path / "sample.nc"), _stored("sample.nc"))
