@@ -44,6 +44,18 @@ def single_thread() -> None:
         _nb.set_num_threads(1)
 
 
+def get_thread_count() -> int:
+    return int(_nb.get_num_threads())
+
+
+def set_thread_count(n: int) -> None:
+    _nb.set_num_threads(int(n))
+
+
+def max_thread_count() -> int:
+    return int(_nb.config.NUMBA_NUM_THREADS)
+
+
 def concurrent_calls_safe() -> bool:
     """Whether kernels may run in several Python threads at once (not under numba's workqueue layer)."""
     if not AVAILABLE:

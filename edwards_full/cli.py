@@ -371,3 +371,54 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
+
+
+# -- sweep (issue 15) ------------------------------------------------------------------------------------
+@command("sweep", "solve many scenes (a product grid or a list), resumable, in process or on Dask",
+         arg("spec", help="the sweep specification (JSON: scene, config, seed, axes or points)"),
+         arg("--out", required=True, help="the combined NetCDF file (points go to OUT.points/)"),
+         arg("--workers", type=int, default=None, help="a dask.distributed LocalCluster of W one-thread workers"),
+         arg("--scheduler", default=None, help="the address of a running Dask scheduler"),
+         arg("--resume", action="store_true", help="continue: solve only the points without a file"),
+         arg("--warm", action="store_true", help="start each point from its predecessor along the first axis"),
+         arg("--figures", default=None, help="directory for the status and P_f(0) maps"),
+         arg("--quiet", action="store_true"))
+def _cmd_sweep(args) -> int:
+    """``edwards-full sweep``: every check (the specification, every point, the executor) before any solve."""
+    import numpy as np
+
+    from .errors import SweepError
+    from .sweep import load_spec, plot_sweep, points_dir, run_sweep
+
+    if args.workers is not None and args.scheduler is not None:
+        raise UsageError("give --workers or --scheduler, not both")
+    try:
+        if args.workers is not None or args.scheduler is not None:
+            from .sampling import need_dask
+
+            need_dask()
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        spec = load_spec(args.spec)
+        if args.figures:
+            Path(args.figures).mkdir(parents=True, exist_ok=True)
+    except (SweepError, SamplingError, OSError) as err:
+        raise UsageError(str(err)) from None
+    t0 = time.perf_counter()
+    try:
+        ds = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                       warm=args.warm, progress=not args.quiet)
+    except SweepError as err:
+        raise UsageError(str(err)) from None
+    except KeyboardInterrupt:
+        sys.stderr.write(f"edwards-full: sweep interrupted; the finished points are in {points_dir(args.out)} "
+                         "(--resume continues)\n")
+        return 130
+    if args.figures:
+        plot_sweep(ds, args.figures)
+    if not args.quiet:
+        st = ds["status"].values.ravel()
+        counts = ", ".join(f"{n} {s}" for s, n in zip(*np.unique(st.astype(str), return_counts=True)))
+        sys.stderr.write(f"[sweep] {spec.n_points} points ({counts}) in {time.perf_counter() - t0:.1f} s; "
+                         f"wrote {args.out}\n")
+    return 0

@@ -13,6 +13,7 @@ from __future__ import annotations
 __all__ = [
     # bad input
     "SceneError", "ConfigError", "NotASolutionError", "SamplingError", "DaskUnavailableError", "UsageError",
+    "SweepError",
     # the numerics
     "SolverFailure", "StressControlError",
     # diagnostics of a result that was kept
@@ -41,6 +42,10 @@ class SamplingError(ValueError):
 
 class DaskUnavailableError(SamplingError):
     """``workers`` / ``scheduler`` was given but dask.distributed is not installed."""
+
+
+class SweepError(ValueError):
+    """A sweep specification that cannot run: unknown field, empty axis, a value a scene or the settings refuse."""
 
 
 class UsageError(Exception):

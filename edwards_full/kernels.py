@@ -21,6 +21,7 @@ What is here:
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
@@ -59,6 +60,21 @@ def single_thread() -> None:
     """Run this thread's kernels on one numba thread (numba's setting is thread-local)."""
     if _kernels.AVAILABLE:
         _kernels.single_thread()
+
+
+@contextlib.contextmanager
+def thread_count(n: int):
+    """This thread's kernels on ``n`` numba threads inside the block, the previous count restored after
+    (a sweep holds each point to one thread; the sums do not change: they run over fixed blocks)."""
+    if not _kernels.AVAILABLE:
+        yield
+        return
+    before = _kernels.get_thread_count()
+    _kernels.set_thread_count(min(n, _kernels.max_thread_count()))
+    try:
+        yield
+    finally:
+        _kernels.set_thread_count(before)
 
 
 def concurrent_calls_safe() -> bool:

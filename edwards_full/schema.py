@@ -23,7 +23,7 @@ from typing import Any, Mapping
 import numpy as np
 import xarray as xr
 
-__all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "FILES", "GRIDS", "entry", "has_entry", "variable",
+__all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "SWEEP", "FILES", "GRIDS", "entry", "has_entry", "variable", "sweep_entry", "sweep_variable",
            "required_variables", "required_attrs", "format_markdown", "FIT_FAMILIES", "RESIDUAL_NORM"]
 
 
@@ -348,7 +348,80 @@ SAMPLE: tuple[Group, ...] = (
     )),
 )
 
-FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE}
+# -- the sweep file -------------------------------------------------------------------------------------
+_AX = "(axes)"  # the sweep's dimensions: one per axis of a grid, or ``point`` for a list
+SWEEP: tuple[Group, ...] = (
+    Group("Axes", "One dimension per axis of a grid (the field's dotted path with `.` -> `_`, e.g. "
+          "`stress_ratio`, `fabric_epsilon`, `method`), or one dimension `point` for a list, the fields as "
+          "coordinates along it.  Every variable below has these dimensions first.", (
+        Name("(axis)", ("(axis)",), "sweep axis FIELD", extra=("field",), coord=True,
+             note="the values the specification gives"),
+        Name("f", ("f",), "normalised contact force magnitude f = F/<F>", coord=True,
+             grid="centres of 200 bins on [0, 8]"),
+        Name("fx", ("fx",), "normalised Cartesian force component f_x = |F_x|/<|F_x|>", coord=True,
+             grid="centres of 200 bins on [0, 8]"),
+    )),
+    Group("Forces and fits", "As in the solution file, one per point (NaN where a point has none).", (
+        Name("P_f", (_AX, "f"), "PDF of f", required=True),
+        Name("P_fx", (_AX, "fx"), "PDF of f_x", required=True),
+        Name("(scalars)", (_AX,), "every scalar variable of the solution file, by its name, long_name and units",
+             note="mean_F_t1, ratio_wx_Fx, fit_tail_decay, fit_powerlaw_alpha, every fit_<family>_<p> and its _err"),
+    )),
+    Group("Status and convergence", "What each point's solve said (its solution file's attributes and the last "
+          "iteration of its history).  No point is dropped: a failed one has status `failed`, its message, and "
+          "NaN values.", (
+        Name("converged", (_AX,), "1 where the point converged (and met its stress target)", required=True),
+        Name("status", (_AX,), "converged, not-converged, stress-target-missed, interrupted or failed",
+             required=True),
+        Name("message", (_AX,), "what the driver and the checks said"),
+        Name("warnings", (_AX,), "the classes of the warnings the point raised, comma-separated"),
+        Name("converged_at", (_AX,), "iteration of convergence, -1 if none"),
+        Name("iterations", (_AX,), "fixed-point iterations run", required=True),
+        Name("residual_final", (_AX,), "last L1 distance of P_f to the previous iteration"),
+        Name("residual_lag_final", (_AX,), "last L1 distance of P_f to lag iterations back"),
+        Name("noise_floor_final", (_AX,), "last Monte Carlo noise floor of the residual"),
+        Name("ess_final", (_AX,), "last mean per-grain effective sample size fraction"),
+        Name("contraction", (_AX,), "median contraction rate of the residual per iteration"),
+        Name("lambda_x", (_AX,), "final Lagrange multiplier lambda_x", "1/force"),
+        Name("lambda_y", (_AX,), "final Lagrange multiplier lambda_y", "1/force"),
+        Name("load_ratio", (_AX,), "<w_x>/<w_y> of the last iteration's grains"),
+        Name("target_ratio", (_AX,), "<w_x>/<w_y> of the point's scene (the stress target)"),
+        Name("mean_F", (_AX,), "<F> in the solver's force units", "force"),
+        Name("n_eff_contacts", (_AX,), "Kish effective number of contacts behind P_f"),
+        Name("symmetry_model", (_AX,), "the symmetry level of the point's model of P(F | theta)"),
+        Name("point_index", (_AX,), "flat index of the point (C order over the axes): its file, its seed"),
+        Name("point_seed", (_AX,), "the point's seed: SeedSequence(sweep_seed).spawn(n)[point_index], 63 bits",
+             required=True),
+        Name("start", (_AX,), "the start used: cold, or warm from point N (the predecessor along the first axis)",
+             required=True),
+        Name("start_index", (_AX,), "the point whose law was the start, -1 for a cold start"),
+    )),
+    Group("Measured", "The only names that differ between runs of one specification (`timing_variables`).", (
+        Name("wall_time", (_AX,), "wall time of the point (solve and observables)", "s", required=True),
+        Name("peak_memory", (_AX,), "peak resident memory of the process that ran the point so far", "MiB",
+             note="on a Dask worker: that worker's peak (one point at a time)"),
+    )),
+    Group("Point files", "`SWEEP.points/<point_index>.nc`, written atomically as each point finishes: the "
+          "point's solution file (a stub with the attributes only where nothing could be computed) with these "
+          "attributes added; `SWEEP.points/sweep.json` records the specification a resume must match.", attrs=(
+        Attr("sweep_index", "the point's flat index"), Attr("sweep_values", "the point's field values (JSON)"),
+        Attr("sweep_start", "as `start`"), Attr("sweep_start_index", "as `start_index`"),
+        Attr("sweep_warnings", "as `warnings`"), Attr("sweep_warning_messages", "the warnings' messages"),
+        Attr("sweep_wall_time", "as `wall_time`"), Attr("sweep_peak_memory", "as `peak_memory`"),
+    )),
+    Group("Global attributes", "", attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full sweep"), Attr("source", "edwards_full VERSION"),
+        Attr("history", "edwards-full sweep"), Attr("description", "the specification's description"),
+        Attr("spec", "the specification, canonical JSON", True), Attr("sweep_seed", "root seed", True),
+        Attr("fields", "the fields varied (JSON list), in axis order"), Attr("grid", "1: a product grid, 0: a list"),
+        Attr("warm", "1 for a warm-started sweep"), Attr("n_points", "points"),
+        Attr("n_converged", "points converged"), Attr("n_failed", "points failed"),
+        Attr("timing_variables", "the measured variables (space-separated)"),
+    )),
+)
+
+FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE,
+                                       "sweep": SWEEP}
 _ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample") for g in FILES[f] for n in g.names}
 
 
@@ -360,6 +433,22 @@ def entry(name: str) -> Name:
     except KeyError:
         raise KeyError(f"{name!r} has no entry in edwards_full.schema: add one (a new output variable is "
                        "one entry there plus its computation)") from None
+
+
+_SWEEP_ENTRIES: dict[str, Name] = {n.name: n for g in SWEEP for n in g.names}
+
+
+def sweep_entry(name: str) -> Name:
+    """The sweep file's entry for ``name``: its own, else the solution file's (its scalars, ``f``, ``fx``)."""
+    return _SWEEP_ENTRIES.get(name) or entry(name)
+
+
+def sweep_variable(name: str, axes: tuple[str, ...], data, **attrs) -> xr.Variable:
+    """The sweep file's variable ``name`` over the sweep dimensions ``axes`` (then the entry's own dims)."""
+    e = sweep_entry(name)
+    own = tuple(d for d in e.dims if d != _AX)
+    return xr.Variable(tuple(axes) + own, np.asarray(data),
+                       attrs={"long_name": e.long_name, "units": e.units, **e.attrs, **attrs})
 
 
 def has_entry(name: str) -> bool:
@@ -389,6 +478,8 @@ _FILE_INTRO = {
     "solution": ("The solution file", "Written by `edwards-full solve` / `Solution.to_netcdf` (NetCDF-4, engine "
                  "netCDF4), read by `edwards_full.io.read`, which refuses a file lacking a **required** name."),
     "checkpoint": ("The checkpoint", "Written by `edwards-full solve --checkpoint`, read by `--resume`."),
+    "sweep": ("The sweep file", "Written by `edwards-full sweep SWEEP.json --out SWEEP.nc` / "
+              "`edwards_full.sweep.run_sweep`: every point of a sweep stacked over the sweep's axes."),
     "sample": ("The sample file", "Written by `edwards-full sample` / `edwards_full.sampling.sample`: fixed-bin "
                "sums over every chunk (float64), each statistic's names below."),
 }
