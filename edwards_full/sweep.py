@@ -320,13 +320,17 @@ def points_dir(out: str | os.PathLike) -> Path:
 
 # -- one point ----------------------------------------------------------------------------------------
 @contextlib.contextmanager
-def _one_thread():
-    """BLAS and the compiled kernels on one thread for a point (a worker is one point at a time)."""
+def _threads(kernel_threads: int | None):
+    """BLAS on one thread, always: the law's density estimate (matrix products) differs in the last bits
+    with the BLAS thread count (measured: log P_Ftheta by 1e-14 between 2 threads and 1, enough to change
+    a warm successor's bits); the compiled kernels on ``kernel_threads`` (None: as they are; their sums
+    run over fixed blocks, so the count changes no bit)."""
     from threadpoolctl import threadpool_limits
 
     from . import kernels
 
-    with threadpool_limits(limits=1, user_api="blas"), kernels.thread_count(1):
+    with threadpool_limits(limits=1, user_api="blas"), \
+            (kernels.thread_count(kernel_threads) if kernel_threads else contextlib.nullcontext()):
         yield
 
 
@@ -350,8 +354,8 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
     predecessor : xarray.Dataset, optional
         The warm-start predecessor's point dataset (warm sweeps); its law is the start if it converged.
     one_thread : bool
-        BLAS and the compiled kernels on one thread (Dask workers; in process the kernels use every core,
-        which changes no bit: their sums run over fixed blocks).
+        The compiled kernels on one thread (Dask workers); else on every core (in process), which changes
+        no bit (their sums run over fixed blocks).  BLAS runs on one thread either way (:func:`_threads`).
 
     Returns
     -------
@@ -369,7 +373,7 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
     ds = None
     status, message = "failed", ""
     caught: list = []
-    with (_one_thread() if one_thread else contextlib.nullcontext()), warnings.catch_warnings(record=True) as caught:
+    with _threads(1 if one_thread else None), warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
             sol = solve(scene, config, payload["seed"], start=start)
@@ -556,7 +560,7 @@ def _local_cluster(workers: int):
     # processes of one thread each (the points are GIL-bound Python between the kernels); the
     # environment is set before each worker starts (numba reads NUMBA_NUM_THREADS at import)
     cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR, env=one)
+                                       dashboard_address=None, silence_logs=logging.CRITICAL, env=one)
     return cluster, distributed.Client(cluster)
 
 

@@ -1,0 +1,225 @@
+"""Phase map: where the full solver and the MSTE converge and reach their stress target, over the stress
+ratio <w_x>/<w_y> (1 -> 2) and the fabric anisotropy epsilon (0 -> 0.9), and how far apart they are.
+
+One sweep (:mod:`edwards_full.sweep`): ``stress.ratio`` x ``fabric.epsilon`` x ``method`` on the fabric
+1 + epsilon cos 2 theta (not quartered; epsilon = 0 is the isotropic, unquartered fabric), 50 000
+grains, sweep seed 0.  Parts (each writes its own rows of ``data/phase_map.json``)::
+
+    python -m studies.phase_map map --workers 2          # the map (cold), figure and table
+    python -m studies.phase_map warm --workers 2         # the same sweep warm-started: what it saves
+    python -m studies.phase_map seeds --workers 2        # the seed spread at a few points (2 seeds)
+    python -m studies.phase_map throughput               # points/minute in process against 2 workers
+
+The map's figure: ``data/figures_phase_map/phase_map.png`` (status per method, annotated with the
+<w_x>/<w_y> reached, and the L1 distance of P_f between the methods); the points' own files stay in
+the work directory (``--work``), the combined sweeps (small) are copied to ``data/``.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from edwards_full.schema import GRIDS
+from edwards_full.sweep import parse_spec, run_sweep
+
+DATA = Path(__file__).resolve().parents[1] / "data"
+RATIOS = [1.0, 1.2, 1.4, 1.6, 1.8, 2.0]
+EPSILONS = [0.0, 0.18, 0.36, 0.54, 0.72, 0.9]
+METHODS = ["full", "msa-1"]
+#: the iteration cap of the map: the paper's scene converges in about 20 iterations at 50 000 grains;
+#: a point that has not by 40 is marked not-converged (the default cap, 80, doubles the cost of those)
+MAX_ITER = 40
+#: points of the seed-spread part (ratio, epsilon): one reached by both methods, two harder ones
+SEED_POINTS = [(1.0, 0.0), (1.4, 0.54), (1.8, 0.9)]
+#: the throughput part: corners of the map, both methods (8 points)
+THROUGHPUT = dict(ratios=[1.0, 2.0], epsilons=[0.0, 0.9])
+
+
+def spec(grains: int, ratios=RATIOS, epsilons=EPSILONS, methods=METHODS, seed: int = 0, **more) -> dict:
+    return {"description": "phase map: stress ratio x fabric anisotropy x method (studies/phase_map.py)",
+            "scene": {"fabric": {"kind": "anisotropic", "quartered": False}},
+            "config": {"n_grains": grains, "max_iter": MAX_ITER}, "seed": seed,
+            "axes": {"stress.ratio": list(ratios), "fabric.epsilon": list(epsilons), **more,
+                     "method": list(methods)}}
+
+
+def l1_pf(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """L1 distance of P_f over the solution grid (f on [0, 8], bins of 0.04), along the last axis."""
+    return np.sum(np.abs(a - b) * np.diff(GRIDS["f_edges"]), axis=-1)
+
+
+def _reached(ds: xr.Dataset) -> np.ndarray:
+    """Converged, and no runaway force tail (the MSTE meets a ratio through one: ForceTailWarning)."""
+    tail = np.vectorize(lambda w: "ForceTailWarning" in str(w))(ds.warnings.values)
+    return (ds.status.values == "converged") & ~tail
+
+
+def summarise_map(ds: xr.Dataset) -> dict:
+    full, msa = ds.sel(method="full"), ds.sel(method="msa-1")
+    l1 = l1_pf(full.P_f.values, msa.P_f.values)
+    rows = []
+    for i, r in enumerate(ds.stress_ratio.values):
+        for j, e in enumerate(ds.fabric_epsilon.values):
+            row = {"ratio": float(r), "epsilon": float(e), "L1_full_msa": float(l1[i, j])}
+            for m, d in (("full", full), ("msa-1", msa)):
+                row[m] = {"status": str(d.status.values[i, j]), "load_ratio": float(d.load_ratio.values[i, j]),
+                          "iterations": int(d.iterations.values[i, j]), "warnings": str(d.warnings.values[i, j]),
+                          "wall_time": float(d.wall_time.values[i, j]),
+                          "P_f0": float(d.P_f.values[i, j, 0]), "lambda_y": float(d.lambda_y.values[i, j])}
+            rows.append(row)
+    counts = {m: {s: int(n) for s, n in zip(*np.unique(ds.sel(method=m).status.values.astype(str),
+                                                          return_counts=True))} for m in METHODS}
+    return {"rows": rows, "status_counts": counts,
+            "reached_without_runaway_tail": {m: int(_reached(ds.sel(method=m)).sum()) for m in METHODS},
+            "n_points": int(ds.attrs["n_points"])}
+
+
+def plot_map(ds: xr.Dataset, path: Path) -> None:
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    from edwards_full.plots import new_figure, save_figure
+
+    codes = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "failed": 3}
+    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#000000"])
+    norm = BoundaryNorm(np.arange(-0.5, 4.5), cmap.N)
+    eps, rat = ds.fabric_epsilon.values, ds.stress_ratio.values
+    fig = new_figure((13.5, 4.4))
+    axes = fig.subplots(1, 3)
+    for ax, m in zip(axes[:2], METHODS):
+        d = ds.sel(method=m)
+        c = np.vectorize(lambda s: codes.get(s, 3))(d.status.values.astype(str)).astype(float)
+        ax.imshow(c, cmap=cmap, norm=norm, origin="lower", aspect="auto")
+        for (i, j), v in np.ndenumerate(d.load_ratio.values):
+            tail = "ForceTailWarning" in str(d.warnings.values[i, j])
+            ax.text(j, i, f"{v:.2f}" + ("\n(tail)" if tail else ""), ha="center", va="center", fontsize=6.5,
+                    color="white")
+        ax.set_title(f"{m}: status, <w_x>/<w_y> reached", fontsize=9)
+    l1 = l1_pf(ds.sel(method="full").P_f.values, ds.sel(method="msa-1").P_f.values)
+    im = axes[2].imshow(l1, origin="lower", aspect="auto", cmap="magma_r")
+    for (i, j), v in np.ndenumerate(l1):
+        axes[2].text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=6.5, color="tab:blue")
+    fig.colorbar(im, ax=axes[2], label="L1(P_f full, P_f msa-1)")
+    axes[2].set_title("L1 distance of P_f, full against MSTE", fontsize=9)
+    for ax in axes:
+        ax.set_xticks(range(len(eps)), [f"{e:g}" for e in eps], fontsize=7)
+        ax.set_yticks(range(len(rat)), [f"{r:g}" for r in rat], fontsize=7)
+        ax.set_xlabel("fabric anisotropy epsilon")
+        ax.set_ylabel("target <w_x>/<w_y>")
+    fig.suptitle(f"{int(ds.attrs['n_points'])} points, {json.loads(ds.attrs['spec'])['config']['n_grains']} grains:"
+                 " green converged and on target, orange stress target missed, red not converged in "
+                 f"{MAX_ITER} iterations; (tail): a runaway force tail (ForceTailWarning)", fontsize=8)
+    save_figure(fig, path)
+
+
+def _update(out: Path, key: str, value) -> None:
+    got = json.loads(out.read_text()) if out.exists() else {}
+    got[key] = value
+    out.write_text(json.dumps(got, indent=1, sort_keys=True) + "\n")
+
+
+def _run(spec_dict: dict, work: Path, name: str, **kw) -> tuple[xr.Dataset, float]:
+    work.mkdir(parents=True, exist_ok=True)
+    sp = parse_spec(spec_dict)
+    t0 = time.perf_counter()
+    ds = run_sweep(sp, work / f"{name}.nc", resume=(work / f"{name}.points").exists(), **kw)
+    return ds, time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("part", choices=["map", "warm", "seeds", "throughput"])
+    p.add_argument("--grains", type=int, default=50_000)
+    p.add_argument("--workers", type=int, default=None)
+    p.add_argument("--work", default="/tmp/phase_map", help="where the sweeps' point files go")
+    p.add_argument("--out", default=str(DATA / "phase_map.json"))
+    p.add_argument("--figures", default=str(DATA / "figures_phase_map"))
+    p.add_argument("--quiet", action="store_true")
+    a = p.parse_args(argv)
+    work, out = Path(a.work), Path(a.out)
+    kw = dict(workers=a.workers, progress=not a.quiet)
+    where = f"{a.workers} dask workers" if a.workers else "in process"
+    if a.part == "map":
+        ds, secs = _run(spec(a.grains), work, "map", **kw)
+        shutil.copy(work / "map.nc", DATA / "phase_map.nc")
+        plot_map(ds, Path(a.figures) / "phase_map.png")
+        _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where,
+                             "command": f"python -m studies.phase_map map --grains {a.grains}"
+                                        + (f" --workers {a.workers}" if a.workers else "")})
+    elif a.part == "warm":
+        cold = xr.open_dataset(work / "map.nc").load()
+        ds, secs = _run(spec(a.grains), work, "warm", warm=True, **kw)
+        shutil.copy(work / "warm.nc", DATA / "phase_map_warm.nc")
+        warm_pts = ds.start_index.values >= 0
+        both = warm_pts & (ds.status.values == "converged") & (cold.status.values == "converged")
+        d_it = (cold.iterations.values - ds.iterations.values)[warm_pts]
+        d_t = (cold.wall_time.values - ds.wall_time.values)[warm_pts]
+        l1 = l1_pf(ds.P_f.values, cold.P_f.values)
+        _update(out, "warm", {
+            "n_warm_points": int(warm_pts.sum()), "n_both_converged": int(both.sum()),
+            "iterations_saved_median": float(np.median(d_it)), "iterations_cold_median": float(
+                np.median(cold.iterations.values[warm_pts])),
+            "wall_time_saved_median_s": float(np.median(d_t)),
+            "wall_time_cold_median_s": float(np.median(cold.wall_time.values[warm_pts])),
+            "wall_time_saved_fraction_median": float(np.median(d_t / cold.wall_time.values[warm_pts])),
+            "L1_warm_cold_median_full": float(np.median(l1[..., 0][both[..., 0]])) if both[..., 0].any() else None,
+            "L1_warm_cold_median_msa": float(np.median(l1[..., 1][both[..., 1]])) if both[..., 1].any() else None,
+            "L1_warm_cold": {f"{r:g},{e:g},{m}": float(l1[i, j, k])
+                             for i, r in enumerate(ds.stress_ratio.values) for j, e in enumerate(ds.fabric_epsilon.values)
+                             for k, m in enumerate(METHODS) if both[i, j, k]},
+            "status_changed": int(np.sum(ds.status.values != cold.status.values)),
+            "seconds": secs, "where": where, "seconds_cold_map": float(cold.wall_time.values.sum()),
+            "command": f"python -m studies.phase_map warm --grains {a.grains}"
+                       + (f" --workers {a.workers}" if a.workers else "")})
+    elif a.part == "seeds":
+        cold = xr.open_dataset(work / "map.nc").load()
+        pts = {"points": [{"stress.ratio": r, "fabric.epsilon": e, "method": m, "seed": s}
+                          for r, e in SEED_POINTS for m in METHODS for s in (1, 2)]}
+        sd = spec(a.grains)
+        sd.pop("axes")
+        sd.update(pts, seed=1)
+        ds, secs = _run(sd, work, "seeds", **kw)
+        shutil.copy(work / "seeds.nc", DATA / "phase_map_seeds.nc")
+        rows = []
+        for n, (r, e) in enumerate(SEED_POINTS):
+            for k, m in enumerate(METHODS):
+                i0 = 4 * n + 2 * k
+                pf = ds.P_f.values[i0:i0 + 2]
+                c = cold.sel(stress_ratio=r, fabric_epsilon=e, method=m)
+                rows.append({"ratio": r, "epsilon": e, "method": m, "status": list(ds.status.values[i0:i0 + 2]),
+                             "L1_seed_to_seed": float(l1_pf(pf[0], pf[1])),
+                             "L1_map_to_seeds": [float(l1_pf(c.P_f.values, x)) for x in pf]})
+        _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where,
+                               "command": f"python -m studies.phase_map seeds --grains {a.grains}"
+                                          + (f" --workers {a.workers}" if a.workers else "")})
+    else:
+        sd = spec(a.grains, **THROUGHPUT)
+        res = {}
+        for label, w in (("in_process", None), ("workers_2", 2)):
+            shutil.rmtree(work / f"tp_{label}.points", ignore_errors=True)
+            ds, secs = _run(sd, work, f"tp_{label}", workers=w, progress=not a.quiet)
+            res[label] = {"seconds": secs, "points": int(ds.attrs["n_points"]),
+                          "points_per_minute": 60.0 * int(ds.attrs["n_points"]) / secs,
+                          "peak_memory_MiB_max": float(ds.peak_memory.values.max()),
+                          "peak_memory_MiB_median": float(np.median(ds.peak_memory.values)),
+                          "statuses": [str(s) for s in ds.status.values.ravel()]}
+        a0 = xr.open_dataset(work / "tp_in_process.nc").load()
+        a1 = xr.open_dataset(work / "tp_workers_2.nc").load()
+        same = all(a0[v].values.tobytes() == a1[v].values.tobytes() for v in a0.variables
+                   if v not in ("wall_time", "peak_memory") and a0[v].dtype.kind != "O")
+        res["ratio_workers_to_in_process"] = res["workers_2"]["points_per_minute"] / res["in_process"]["points_per_minute"]
+        res["identical_numbers"] = bool(same)
+        res["command"] = f"python -m studies.phase_map throughput --grains {a.grains}"
+        _update(out, "throughput", res)
+    sys.stderr.write(f"[phase_map] {a.part} done; {out}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
