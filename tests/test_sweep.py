@@ -146,3 +146,22 @@ def test_bad_executor_arguments_exit_2(tmp_path, capsys):
     assert cli.main(["sweep", str(tmp_path / "missing.json"), "--out", str(tmp_path / "x.nc")]) == 2
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 4 and all(line.startswith("edwards-full: error:") for line in lines)
+
+
+def test_the_names_are_the_schema_s(in_process):
+    """Every name of a combined file has its entry in schema.SWEEP (or the solution's, for its scalars), with
+    the entry's long_name and units, the sweep axes first; every global attribute is documented."""
+    from edwards_full import schema
+
+    ds = in_process[False]
+    for name in ds.variables:
+        if name in ds.dims and "field" in ds[name].attrs:  # an axis: named after its field
+            continue
+        e = schema.sweep_entry(name)
+        v = ds[name]
+        assert v.attrs["long_name"] == e.long_name and v.attrs["units"] == e.units, name
+        axes = () if e.coord else ("stress_ratio", "fabric_epsilon")  # a solution scalar gains the axes too
+        assert v.dims == axes + tuple(d for d in e.dims if d != "(axes)"), name
+    documented = {a.name for g in schema.SWEEP for a in g.attrs}
+    assert set(ds.attrs) <= documented, set(ds.attrs) - documented
+    assert set(schema.required_variables("sweep")) <= set(ds.variables) | {"(axis)"}
