@@ -6,9 +6,10 @@ One sweep (:mod:`edwards_full.sweep`): ``stress.ratio`` x ``fabric.epsilon`` x `
 grains, sweep seed 0.  Parts (each writes its own rows of ``data/phase_map.json``)::
 
     python -m studies.phase_map map --workers 2          # the map (cold), figure and table
-    python -m studies.phase_map warm --workers 2         # the same sweep warm-started: what it saves
-    python -m studies.phase_map seeds --workers 2        # the seed spread at a few points (2 seeds)
+    python -m studies.phase_map warm                     # a corner cold and warm-started: what it saves
+    python -m studies.phase_map seeds                    # the seed spread at a few points (2 seeds)
     python -m studies.phase_map throughput               # points/minute in process against 2 workers
+    python -m studies.phase_map report                   # data/phase_map.md from data/phase_map.json
 
 The map's figure: ``data/figures_phase_map/phase_map.png`` (status per method, annotated with the
 <w_x>/<w_y> reached, and the L1 distance of P_f between the methods); the points' own files stay in
@@ -36,8 +37,11 @@ METHODS = ["full", "msa-1"]
 #: the iteration cap of the map: the paper's scene converges in about 20 iterations at 50 000 grains;
 #: a point that has not by 40 is marked not-converged (the default cap, 80, doubles the cost of those)
 MAX_ITER = 40
-#: points of the seed-spread part (ratio, epsilon): one reached by both methods, two harder ones
-SEED_POINTS = [(1.0, 0.0), (1.4, 0.54), (1.8, 0.9)]
+#: the warm part: the same sweep cold and warm (same point seeds), a corner of the map where the full
+#: solver reaches its targets (a warm start needs a converged predecessor)
+WARM = dict(ratios=[1.0, 1.2, 1.4], epsilons=[0.36, 0.9])
+#: points of the seed-spread part (ratio, epsilon)
+SEED_POINTS = [(1.0, 0.0), (1.4, 0.9)]
 #: the throughput part: corners of the map, both methods (8 points)
 THROUGHPUT = dict(ratios=[1.0, 2.0], epsilons=[0.0, 0.9])
 
@@ -118,6 +122,72 @@ def plot_map(ds: xr.Dataset, path: Path) -> None:
     save_figure(fig, path)
 
 
+def report(got: dict) -> str:
+    """data/phase_map.md: the map as tables (status and <w_x>/<w_y> reached per method, the L1), then the
+    warm, seed and throughput parts where they were run."""
+    out = ["# Phase map (studies/phase_map.py)", ""]
+    m = got.get("map")
+    if m:
+        rows = m["rows"]
+        eps = sorted({r["epsilon"] for r in rows})
+        rat = sorted({r["ratio"] for r in rows})
+        cell = {(r["ratio"], r["epsilon"]): r for r in rows}
+        short = {"converged": "ok", "stress-target-missed": "MISS", "not-converged": "nc", "failed": "FAIL"}
+        out += [f"`{m['command']}` ({m['where']}, {m['seconds']:.0f} s for {m['n_points']} points).  Fabric "
+                "1 + ε cos 2θ, not quartered; 50 000 grains; at most 40 iterations.  A cell: status (ok: "
+                "converged on target; MISS: stress target missed, StressTargetWarning; nc: not converged), "
+                "the <w_x>/<w_y> reached, and `T` where the force tail ran away (ForceTailWarning: the top "
+                "0.1 % of contacts carry more than 3 % of the force).", ""]
+        for meth in METHODS:
+            out += [f"## {meth}: status, <w_x>/<w_y> reached", "",
+                    "| ratio \\ ε | " + " | ".join(f"{e:g}" for e in eps) + " |",
+                    "|---|" + "---|" * len(eps)]
+            for r in rat:
+                cells = []
+                for e in eps:
+                    c = cell[(r, e)][meth]
+                    t = " T" if "ForceTailWarning" in c["warnings"] else ""
+                    cells.append(f"{short.get(c['status'], c['status'])} {c['load_ratio']:.3f}{t}")
+                out.append(f"| {r:g} | " + " | ".join(cells) + " |")
+            out.append("")
+        out += ["## L1(P_f full, P_f msa-1)", "", "| ratio \\ ε | " + " | ".join(f"{e:g}" for e in eps) + " |",
+                "|---|" + "---|" * len(eps)]
+        for r in rat:
+            out.append(f"| {r:g} | " + " | ".join(f"{cell[(r, e)]['L1_full_msa']:.4f}" for e in eps) + " |")
+        out += ["", f"Status counts: {json.dumps(m['status_counts'])}; converged without a runaway tail: "
+                f"{json.dumps(m['reached_without_runaway_tail'])}.", ""]
+    w = got.get("warm")
+    if w:
+        out += ["## Warm against cold", "", f"`{w['command']}` ({w['where']}): {w['n_warm_points']} points started "
+                f"warm; median over them: iterations {w['iterations_cold_median']:.0f} cold, "
+                f"{w['iterations_saved_median']:+.0f} saved; wall time {w['wall_time_cold_median_s']:.1f} s cold, "
+                f"{w['wall_time_saved_median_s']:+.1f} s saved (median fraction "
+                f"{w['wall_time_saved_fraction_median']:.2f}).  L1 of P_f warm against cold (same point seeds, "
+                f"both converged, {w['n_both_converged']} points): median full "
+                f"{w['L1_warm_cold_median_full']}, msa-1 {w['L1_warm_cold_median_msa']}; statuses changed: "
+                f"{w['status_changed']}.", ""]
+    sd = got.get("seeds")
+    if sd:
+        out += ["## Seed spread", "", f"`{sd['command']}`: two more seeds at each point; L1 of P_f seed to seed, "
+                "and of the map's point to each.", "", "| ratio | ε | method | status | L1 seed to seed | "
+                "L1 map to seeds |", "|---|---|---|---|---|---|"]
+        for r in sd["rows"]:
+            out.append(f"| {r['ratio']:g} | {r['epsilon']:g} | {r['method']} | {', '.join(r['status'])} | "
+                       f"{r['L1_seed_to_seed']:.4f} | {', '.join(f'{x:.4f}' for x in r.get('L1_map_to_seeds', []))} |")
+        out.append("")
+    tp = got.get("throughput")
+    if tp:
+        a, b = tp["in_process"], tp["workers_2"]
+        out += ["## Throughput (one run each, on a 2-core machine shared with other jobs: the ratio only)", "",
+                f"`{tp['command']}`: {a['points']} points (the map's corners, both methods): in process "
+                f"{a['points_per_minute']:.2f} points/min ({a['seconds']:.0f} s), 2 workers "
+                f"{b['points_per_minute']:.2f} points/min ({b['seconds']:.0f} s): ratio "
+                f"{tp['ratio_workers_to_in_process']:.2f}.  Peak memory: in process {a['peak_memory_MiB_max']:.0f} "
+                f"MiB, per worker {b['peak_memory_MiB_max']:.0f} MiB (largest; median {b['peak_memory_MiB_median']:.0f}). "
+                f"Numbers identical: {tp['identical_numbers']}.", ""]
+    return "\n".join(out)
+
+
 def _update(out: Path, key: str, value) -> None:
     got = json.loads(out.read_text()) if out.exists() else {}
     got[key] = value
@@ -134,7 +204,7 @@ def _run(spec_dict: dict, work: Path, name: str, **kw) -> tuple[xr.Dataset, floa
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("part", choices=["map", "warm", "seeds", "throughput"])
+    p.add_argument("part", choices=["map", "warm", "seeds", "throughput", "report"])
     p.add_argument("--grains", type=int, default=50_000)
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--work", default="/tmp/phase_map", help="where the sweeps' point files go")
@@ -153,9 +223,11 @@ def main(argv=None) -> int:
                              "command": f"python -m studies.phase_map map --grains {a.grains}"
                                         + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "warm":
-        cold = xr.open_dataset(work / "map.nc").load()
-        ds, secs = _run(spec(a.grains), work, "warm", warm=True, **kw)
+        sd = spec(a.grains, **WARM)
+        cold, secs_cold = _run(sd, work, "warm_cold", **kw)
+        ds, secs = _run(sd, work, "warm", warm=True, **kw)
         shutil.copy(work / "warm.nc", DATA / "phase_map_warm.nc")
+        shutil.copy(work / "warm_cold.nc", DATA / "phase_map_warm_cold.nc")
         warm_pts = ds.start_index.values >= 0
         both = warm_pts & (ds.status.values == "converged") & (cold.status.values == "converged")
         d_it = (cold.iterations.values - ds.iterations.values)[warm_pts]
@@ -174,11 +246,11 @@ def main(argv=None) -> int:
                              for i, r in enumerate(ds.stress_ratio.values) for j, e in enumerate(ds.fabric_epsilon.values)
                              for k, m in enumerate(METHODS) if both[i, j, k]},
             "status_changed": int(np.sum(ds.status.values != cold.status.values)),
-            "seconds": secs, "where": where, "seconds_cold_map": float(cold.wall_time.values.sum()),
+            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM,
             "command": f"python -m studies.phase_map warm --grains {a.grains}"
                        + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "seeds":
-        cold = xr.open_dataset(work / "map.nc").load()
+        cold = xr.open_dataset(work / "map.nc").load() if (work / "map.nc").exists() else None
         pts = {"points": [{"stress.ratio": r, "fabric.epsilon": e, "method": m, "seed": s}
                           for r, e in SEED_POINTS for m in METHODS for s in (1, 2)]}
         sd = spec(a.grains)
@@ -191,13 +263,17 @@ def main(argv=None) -> int:
             for k, m in enumerate(METHODS):
                 i0 = 4 * n + 2 * k
                 pf = ds.P_f.values[i0:i0 + 2]
-                c = cold.sel(stress_ratio=r, fabric_epsilon=e, method=m)
-                rows.append({"ratio": r, "epsilon": e, "method": m, "status": list(ds.status.values[i0:i0 + 2]),
-                             "L1_seed_to_seed": float(l1_pf(pf[0], pf[1])),
-                             "L1_map_to_seeds": [float(l1_pf(c.P_f.values, x)) for x in pf]})
+                row = {"ratio": r, "epsilon": e, "method": m, "status": [str(x) for x in ds.status.values[i0:i0 + 2]],
+                       "L1_seed_to_seed": float(l1_pf(pf[0], pf[1]))}
+                if cold is not None:
+                    c = cold.sel(stress_ratio=r, fabric_epsilon=e, method=m)
+                    row["L1_map_to_seeds"] = [float(l1_pf(c.P_f.values, x)) for x in pf]
+                rows.append(row)
         _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where,
                                "command": f"python -m studies.phase_map seeds --grains {a.grains}"
                                           + (f" --workers {a.workers}" if a.workers else "")})
+    elif a.part == "report":
+        (DATA / "phase_map.md").write_text(report(json.loads(out.read_text())))
     else:
         sd = spec(a.grains, **THROUGHPUT)
         res = {}

@@ -84,16 +84,46 @@ def test_two_dask_workers_give_the_same_bits(spec, in_process, tmp_path):
     _same_bits(got, in_process[True])
 
 
-def test_crash_then_resume_gives_the_same_bits(spec, in_process, tmp_path):
+def test_kill_9_then_resume_gives_the_same_bits(spec, in_process, tmp_path):
+    """The command killed by SIGKILL once it has written a point, then ``--resume``: the same bits as an
+    uninterrupted run (point files are written atomically: a half-written one is a ``.part`` file)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
     out = tmp_path / "crash.nc"
-    assert run_sweep(spec, out, warm=True, progress=False, stop_after=2) is None  # a crash after 2 points
-    assert not out.exists() and sorted(p.name for p in points_dir(out).glob("*.nc")) == ["0.nc", "1.nc"]
+    spec_file = _spec_file(tmp_path)
+    root = Path(__file__).resolve().parents[1]
+    env = {**os.environ, "PYTHONPATH": str(root) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.Popen([sys.executable, "-m", "edwards_full", "sweep", spec_file, "--out", str(out), "--warm",
+                             "--quiet"], env=env, cwd=tmp_path)
+    try:
+        first = points_dir(out) / "0.nc"
+        deadline = time.monotonic() + 120
+        while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert first.exists(), "the sweep wrote no point"
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL and not out.exists()
+    assert len(list(points_dir(out).glob("[0-9]*.nc"))) < 4
     with pytest.raises(SweepError, match="--resume"):  # never overwrites finished points silently
         run_sweep(spec, out, warm=True, progress=False)
     with pytest.raises(SweepError, match="another sweep"):  # nor resumes another sweep's
         run_sweep(spec, out, warm=False, resume=True, progress=False)
-    assert cli.main(["sweep", _spec_file(tmp_path), "--out", str(out), "--resume", "--warm", "--quiet"]) == 0
+    assert cli.main(["sweep", spec_file, "--out", str(out), "--resume", "--warm", "--quiet"]) == 0
     _same_bits(xr.open_dataset(out).load(), in_process[True])
+
+
+def test_a_crash_after_k_points_then_resume(spec, in_process, tmp_path):
+    out = tmp_path / "crash.nc"
+    assert run_sweep(spec, out, progress=False, stop_after=3) is None  # what a crash after 3 points leaves
+    assert sorted(p.name for p in points_dir(out).glob("*.nc")) == ["0.nc", "1.nc", "2.nc"]
+    _same_bits(run_sweep(spec, out, resume=True, progress=False), in_process[False])
 
 
 def test_a_failed_point_is_kept_with_its_status(spec, tmp_path, monkeypatch):
