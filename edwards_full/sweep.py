@@ -56,7 +56,7 @@ from .errors import ConfigError, SceneError, SweepError
 from .scene import Fabric, Scene, Stress
 
 __all__ = ["SweepSpec", "Point", "load_spec", "parse_spec", "point_seed", "run_sweep", "solve_point",
-           "combine", "points_dir", "TIMING_VARIABLES", "SPEC_KEYS", "plot_sweep", "check_scheduler"]
+           "combine", "collect", "prepare", "points_dir", "TIMING_VARIABLES", "SPEC_KEYS", "plot_sweep", "check_scheduler"]
 
 #: the keys of a sweep specification
 SPEC_KEYS = ("description", "scene", "config", "seed", "axes", "points")
@@ -564,6 +564,50 @@ def _local_cluster(workers: int):
     return cluster, distributed.Client(cluster)
 
 
+def prepare(spec: SweepSpec, out: str | os.PathLike, warm: bool = False, resume: bool = True) -> Path:
+    """The points directory of ``out`` for ``spec``, created with its record (``sweep.json``) if new.
+
+    Raises
+    ------
+    SweepError
+        It holds another sweep's points (another specification or warm flag), or, without ``resume``,
+        finished points of this one.
+    """
+    pdir = points_dir(out)
+    record = json.dumps({"spec": json.loads(spec.to_json()), "warm": bool(warm)}, sort_keys=True)
+    marker = pdir / "sweep.json"
+    if pdir.exists():
+        if not marker.exists() or marker.read_text() != record:
+            raise SweepError(f"{pdir} holds the points of another sweep (a different specification or --warm); "
+                             "remove it or choose another --out")
+        if not resume and any(pdir.glob("[0-9]*.nc")):
+            raise SweepError(f"{pdir} already holds finished points of this sweep; pass --resume to continue, "
+                             "or remove it")
+    else:
+        pdir.mkdir(parents=True)
+        marker.write_text(record)
+    return pdir
+
+
+def collect(spec: SweepSpec, out: str | os.PathLike, warm: bool = False) -> xr.Dataset:
+    """The combined dataset of the points finished so far (a running or interrupted sweep); the others
+    have status ``pending`` and NaN values.  Writes nothing."""
+    pdir = points_dir(out)
+    dss = []
+    for p in spec.points():
+        f = pdir / f"{p.index}.nc"
+        if f.exists():
+            dss.append(_read_point(f))
+        else:
+            sc, cfg = spec.scene_config(p)
+            dss.append(xr.Dataset(attrs={"converged": 0, "status": "pending", "message": "not solved yet",
+                                         "scene": sc.to_json(), "seed": point_seed(spec.seed, p.index),
+                                         "sweep_index": p.index, "sweep_start": "", "sweep_start_index": -1,
+                                         "sweep_warnings": "", "sweep_wall_time": np.nan,
+                                         "sweep_peak_memory": np.nan}))
+    return combine(spec, dss, warm=warm)
+
+
 def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = None,
               scheduler: str | None = None, client=None, resume: bool = False, warm: bool = False,
               progress: bool = True, stop_after: int | None = None) -> xr.Dataset | None:
@@ -609,19 +653,7 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
         raise SweepError(str(err)) from None
     if scheduler is not None and client is None:
         client = check_scheduler(scheduler)  # before anything is written
-    pdir = points_dir(out)
-    record = json.dumps({"spec": json.loads(spec.to_json()), "warm": bool(warm)}, sort_keys=True)
-    marker = pdir / "sweep.json"
-    if pdir.exists():
-        if not marker.exists() or marker.read_text() != record:
-            raise SweepError(f"{pdir} holds the points of another sweep (a different specification or --warm); "
-                             "remove it or choose another --out")
-        if not resume and any(pdir.glob("[0-9]*.nc")):
-            raise SweepError(f"{pdir} already holds finished points of this sweep; pass --resume to continue, "
-                             "or remove it")
-    else:
-        pdir.mkdir(parents=True)
-        marker.write_text(record)
+    pdir = prepare(spec, out, warm, resume)
     pts = spec.points()
     path_of = {p.index: pdir / f"{p.index}.nc" for p in pts}
     done = {i for i, p in path_of.items() if p.exists()}

@@ -28,7 +28,7 @@ import numpy as np
 import xarray as xr
 
 from edwards_full.schema import GRIDS
-from edwards_full.sweep import parse_spec, run_sweep
+from edwards_full.sweep import collect, parse_spec, points_dir, prepare, run_sweep
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 RATIOS = [1.0, 1.2, 1.4, 1.6, 1.8, 2.0]
@@ -39,11 +39,11 @@ METHODS = ["full", "msa-1"]
 MAX_ITER = 40
 #: the warm part: the same sweep cold and warm (same point seeds), a corner of the map where the full
 #: solver reaches its targets (a warm start needs a converged predecessor)
-WARM = dict(ratios=[1.0, 1.2, 1.4], epsilons=[0.36, 0.9])
+WARM = dict(ratios=[1.0, 1.2], epsilons=[0.36, 0.9])
 #: points of the seed-spread part (ratio, epsilon)
 SEED_POINTS = [(1.0, 0.0), (1.4, 0.9)]
-#: the throughput part: corners of the map, both methods (8 points)
-THROUGHPUT = dict(ratios=[1.0, 2.0], epsilons=[0.0, 0.9])
+#: the throughput part: two points of the map, both methods (4 points; the machine was shared)
+THROUGHPUT = dict(ratios=[1.0], epsilons=[0.0, 0.9])
 
 
 def spec(grains: int, ratios=RATIOS, epsilons=EPSILONS, methods=METHODS, seed: int = 0, **more) -> dict:
@@ -66,7 +66,7 @@ def _reached(ds: xr.Dataset) -> np.ndarray:
 
 
 def summarise_map(ds: xr.Dataset) -> dict:
-    full, msa = ds.sel(method="full"), ds.sel(method="msa-1")
+    full, msa = ds.sel({"method": "full"}), ds.sel({"method": "msa-1"})
     l1 = l1_pf(full.P_f.values, msa.P_f.values)
     rows = []
     for i, r in enumerate(ds.stress_ratio.values):
@@ -78,10 +78,10 @@ def summarise_map(ds: xr.Dataset) -> dict:
                           "wall_time": float(d.wall_time.values[i, j]),
                           "P_f0": float(d.P_f.values[i, j, 0]), "lambda_y": float(d.lambda_y.values[i, j])}
             rows.append(row)
-    counts = {m: {s: int(n) for s, n in zip(*np.unique(ds.sel(method=m).status.values.astype(str),
+    counts = {m: {s: int(n) for s, n in zip(*np.unique(ds.sel({"method": m}).status.values.astype(str),
                                                           return_counts=True))} for m in METHODS}
     return {"rows": rows, "status_counts": counts,
-            "reached_without_runaway_tail": {m: int(_reached(ds.sel(method=m)).sum()) for m in METHODS},
+            "reached_without_runaway_tail": {m: int(_reached(ds.sel({"method": m})).sum()) for m in METHODS},
             "n_points": int(ds.attrs["n_points"])}
 
 
@@ -90,25 +90,31 @@ def plot_map(ds: xr.Dataset, path: Path) -> None:
 
     from edwards_full.plots import new_figure, save_figure
 
-    codes = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "failed": 3}
-    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#000000"])
-    norm = BoundaryNorm(np.arange(-0.5, 4.5), cmap.N)
+    codes = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "failed": 3, "pending": 4}
+    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#000000", "#dddddd"])
+    norm = BoundaryNorm(np.arange(-0.5, 5.5), cmap.N)
     eps, rat = ds.fabric_epsilon.values, ds.stress_ratio.values
     fig = new_figure((13.5, 4.4))
     axes = fig.subplots(1, 3)
     for ax, m in zip(axes[:2], METHODS):
-        d = ds.sel(method=m)
+        d = ds.sel({"method": m})
         c = np.vectorize(lambda s: codes.get(s, 3))(d.status.values.astype(str)).astype(float)
         ax.imshow(c, cmap=cmap, norm=norm, origin="lower", aspect="auto")
         for (i, j), v in np.ndenumerate(d.load_ratio.values):
+            if not np.isfinite(v):
+                continue
             tail = "ForceTailWarning" in str(d.warnings.values[i, j])
             ax.text(j, i, f"{v:.2f}" + ("\n(tail)" if tail else ""), ha="center", va="center", fontsize=6.5,
                     color="white")
         ax.set_title(f"{m}: status, <w_x>/<w_y> reached", fontsize=9)
-    l1 = l1_pf(ds.sel(method="full").P_f.values, ds.sel(method="msa-1").P_f.values)
+        pending = (d.status.values == "pending").sum()
+        if pending:
+            ax.set_title(f"{m}: status, <w_x>/<w_y> reached ({pending} points pending)", fontsize=9)
+    l1 = l1_pf(ds.sel({"method": "full"}).P_f.values, ds.sel({"method": "msa-1"}).P_f.values)
     im = axes[2].imshow(l1, origin="lower", aspect="auto", cmap="magma_r")
     for (i, j), v in np.ndenumerate(l1):
-        axes[2].text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=6.5, color="tab:blue")
+        if np.isfinite(v):
+            axes[2].text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=6.5, color="tab:blue")
     fig.colorbar(im, ax=axes[2], label="L1(P_f full, P_f msa-1)")
     axes[2].set_title("L1 distance of P_f, full against MSTE", fontsize=9)
     for ax in axes:
@@ -204,7 +210,7 @@ def _run(spec_dict: dict, work: Path, name: str, **kw) -> tuple[xr.Dataset, floa
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("part", choices=["map", "warm", "seeds", "throughput", "report"])
+    p.add_argument("part", choices=["map", "map-so-far", "warm", "seeds", "throughput", "report"])
     p.add_argument("--grains", type=int, default=50_000)
     p.add_argument("--workers", type=int, default=None)
     p.add_argument("--work", default="/tmp/phase_map", help="where the sweeps' point files go")
@@ -222,13 +228,32 @@ def main(argv=None) -> int:
         _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where,
                              "command": f"python -m studies.phase_map map --grains {a.grains}"
                                         + (f" --workers {a.workers}" if a.workers else "")})
+    elif a.part == "map-so-far":  # the points finished so far (the map's sweep still running or stopped)
+        sp = parse_spec(spec(a.grains))
+        ds = collect(sp, work / "map.nc")
+        ds.to_netcdf(DATA / "phase_map.nc")
+        plot_map(ds, Path(a.figures) / "phase_map.png")
+        done = int(np.sum(ds.status.values != "pending"))
+        _update(out, "map", {**summarise_map(ds), "points_done": done, "where": where,
+                             "seconds": float(np.nansum(ds.wall_time.values)) / (a.workers or 1),
+                             "command": f"python -m studies.phase_map map --grains {a.grains} --workers 2 "
+                                        f"(stopped after {done} points; --resume by running it again)"})
     elif a.part == "warm":
         sd = spec(a.grains, **WARM)
         cold, secs_cold = _run(sd, work, "warm_cold", **kw)
+        # the chains' first points are cold solves with the same seeds in both sweeps, the same bits
+        # (tests/test_sweep.py): copied, not solved again
+        sp = parse_spec(sd)
+        pdir = prepare(sp, work / "warm.nc", warm=True)
+        for pt in sp.points():
+            if sp.predecessor(pt) is None and not (pdir / f"{pt.index}.nc").exists():
+                shutil.copy(points_dir(work / "warm_cold.nc") / f"{pt.index}.nc", pdir / f"{pt.index}.nc")
         ds, secs = _run(sd, work, "warm", warm=True, **kw)
         shutil.copy(work / "warm.nc", DATA / "phase_map_warm.nc")
         shutil.copy(work / "warm_cold.nc", DATA / "phase_map_warm_cold.nc")
         warm_pts = ds.start_index.values >= 0
+        if not warm_pts.any():
+            raise SystemExit("no point started warm (no predecessor converged)")
         both = warm_pts & (ds.status.values == "converged") & (cold.status.values == "converged")
         d_it = (cold.iterations.values - ds.iterations.values)[warm_pts]
         d_t = (cold.wall_time.values - ds.wall_time.values)[warm_pts]
@@ -266,7 +291,7 @@ def main(argv=None) -> int:
                 row = {"ratio": r, "epsilon": e, "method": m, "status": [str(x) for x in ds.status.values[i0:i0 + 2]],
                        "L1_seed_to_seed": float(l1_pf(pf[0], pf[1]))}
                 if cold is not None:
-                    c = cold.sel(stress_ratio=r, fabric_epsilon=e, method=m)
+                    c = cold.sel({"stress_ratio": r, "fabric_epsilon": e, "method": m})
                     row["L1_map_to_seeds"] = [float(l1_pf(c.P_f.values, x)) for x in pf]
                 rows.append(row)
         _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where,
