@@ -398,6 +398,8 @@ SWEEP: tuple[Group, ...] = (
     )),
     Group("Measured", "The only names that differ between runs of one specification (`timing_variables`).", (
         Name("wall_time", (_AX,), "wall time of the point (solve and observables)", "s", required=True),
+        Name("cpu_time", (_AX,), "CPU time of the process over the point (every thread)", "s",
+             note="the cost of a point on a shared machine, where wall time is not"),
         Name("peak_memory", (_AX,), "peak resident memory of the process that ran the point so far", "MiB",
              note="on a Dask worker: that worker's peak (one point at a time)"),
     )),
@@ -407,7 +409,7 @@ SWEEP: tuple[Group, ...] = (
         Attr("sweep_index", "the point's flat index"), Attr("sweep_values", "the point's field values (JSON)"),
         Attr("sweep_start", "as `start`"), Attr("sweep_start_index", "as `start_index`"),
         Attr("sweep_warnings", "as `warnings`"), Attr("sweep_warning_messages", "the warnings' messages"),
-        Attr("sweep_wall_time", "as `wall_time`"), Attr("sweep_peak_memory", "as `peak_memory`"),
+        Attr("sweep_wall_time", "as `wall_time`"), Attr("sweep_cpu_time", "as `cpu_time`"), Attr("sweep_peak_memory", "as `peak_memory`"),
     )),
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full sweep"), Attr("source", "edwards_full VERSION"),

@@ -62,7 +62,7 @@ __all__ = ["SweepSpec", "Point", "load_spec", "parse_spec", "point_seed", "run_s
 SPEC_KEYS = ("description", "scene", "config", "seed", "axes", "points")
 
 #: measured, not computed: the only variables of a combined file that differ between runs
-TIMING_VARIABLES = ("wall_time", "peak_memory")
+TIMING_VARIABLES = ("wall_time", "cpu_time", "peak_memory")
 
 _SCENE_FIELDS = (tuple(f"fabric.{f.name}" for f in fields(Fabric)) + tuple(f"stress.{f.name}" for f in fields(Stress))
                  + ("stress.ratio", "protocol"))
@@ -366,7 +366,7 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
     from .api import solve
     from .errors import SolverFailure
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     scene = Scene.from_json(payload["scene"])
     config = SolverConfig.from_json(payload["config"])
     start, start_index, start_label = _start_of(predecessor)
@@ -397,7 +397,7 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
     ds.attrs.update(sweep_index=int(payload["index"]), sweep_values=payload["values"], sweep_start=start_label,
                     sweep_start_index=start_index, sweep_warnings=", ".join(names),
                     sweep_warning_messages=" | ".join(dict.fromkeys(str(w.message) for w in caught)),
-                    sweep_wall_time=time.perf_counter() - t0,
+                    sweep_wall_time=time.perf_counter() - t0, sweep_cpu_time=time.process_time() - c0,
                     sweep_peak_memory=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     return ds
 
@@ -460,6 +460,7 @@ def _point_values(ds: xr.Dataset) -> dict[str, Any]:
     out["start_index"] = int(a["sweep_start_index"])
     out["warnings"] = str(a["sweep_warnings"])
     out["wall_time"] = float(a["sweep_wall_time"])
+    out["cpu_time"] = float(a.get("sweep_cpu_time", np.nan))
     out["peak_memory"] = float(a["sweep_peak_memory"])
     return out
 
@@ -603,7 +604,7 @@ def collect(spec: SweepSpec, out: str | os.PathLike, warm: bool = False) -> xr.D
             dss.append(xr.Dataset(attrs={"converged": 0, "status": "pending", "message": "not solved yet",
                                          "scene": sc.to_json(), "seed": point_seed(spec.seed, p.index),
                                          "sweep_index": p.index, "sweep_start": "", "sweep_start_index": -1,
-                                         "sweep_warnings": "", "sweep_wall_time": np.nan,
+                                         "sweep_warnings": "", "sweep_wall_time": np.nan, "sweep_cpu_time": np.nan,
                                          "sweep_peak_memory": np.nan}))
     return combine(spec, dss, warm=warm)
 

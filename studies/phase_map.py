@@ -39,11 +39,11 @@ METHODS = ["full", "msa-1"]
 MAX_ITER = 40
 #: the warm part: the same sweep cold and warm (same point seeds), a corner of the map where the full
 #: solver reaches its targets (a warm start needs a converged predecessor)
-WARM = dict(ratios=[1.0, 1.2], epsilons=[0.36, 0.9])
+WARM = dict(ratios=[1.0, 1.2], epsilons=[0.9])
 #: points of the seed-spread part (ratio, epsilon)
 SEED_POINTS = [(1.0, 0.0), (1.4, 0.9)]
 #: the throughput part: two points of the map, both methods (4 points; the machine was shared)
-THROUGHPUT = dict(ratios=[1.0], epsilons=[0.0, 0.9])
+THROUGHPUT = dict(ratios=[1.0], epsilons=[0.0])
 
 
 def spec(grains: int, ratios=RATIOS, epsilons=EPSILONS, methods=METHODS, seed: int = 0, **more) -> dict:
@@ -265,6 +265,18 @@ def main(argv=None) -> int:
             "wall_time_saved_median_s": float(np.median(d_t)),
             "wall_time_cold_median_s": float(np.median(cold.wall_time.values[warm_pts])),
             "wall_time_saved_fraction_median": float(np.median(d_t / cold.wall_time.values[warm_pts])),
+            "cpu_time_saved_median_s": float(np.median((cold.cpu_time.values - ds.cpu_time.values)[warm_pts])),
+            "cpu_time_cold_median_s": float(np.median(cold.cpu_time.values[warm_pts])),
+            "per_point": [{"point": int(i), "start": str(ds.start.values.ravel()[i]),
+                           "iterations_cold": int(cold.iterations.values.ravel()[i]),
+                           "iterations_warm": int(ds.iterations.values.ravel()[i]),
+                           "wall_cold": float(cold.wall_time.values.ravel()[i]),
+                           "wall_warm": float(ds.wall_time.values.ravel()[i]),
+                           "cpu_cold": float(cold.cpu_time.values.ravel()[i]),
+                           "cpu_warm": float(ds.cpu_time.values.ravel()[i]),
+                           "status_cold": str(cold.status.values.ravel()[i]),
+                           "status_warm": str(ds.status.values.ravel()[i]),
+                           "L1_warm_cold": float(l1.ravel()[i])} for i in np.flatnonzero(warm_pts.ravel())],
             "L1_warm_cold_median_full": float(np.median(l1[..., 0][both[..., 0]])) if both[..., 0].any() else None,
             "L1_warm_cold_median_msa": float(np.median(l1[..., 1][both[..., 1]])) if both[..., 1].any() else None,
             "L1_warm_cold": {f"{r:g},{e:g},{m}": float(l1[i, j, k])
@@ -309,11 +321,12 @@ def main(argv=None) -> int:
                           "points_per_minute": 60.0 * int(ds.attrs["n_points"]) / secs,
                           "peak_memory_MiB_max": float(ds.peak_memory.values.max()),
                           "peak_memory_MiB_median": float(np.median(ds.peak_memory.values)),
+                          "cpu_seconds": float(ds.cpu_time.values.sum()),
                           "statuses": [str(s) for s in ds.status.values.ravel()]}
         a0 = xr.open_dataset(work / "tp_in_process.nc").load()
         a1 = xr.open_dataset(work / "tp_workers_2.nc").load()
         same = all(a0[v].values.tobytes() == a1[v].values.tobytes() for v in a0.variables
-                   if v not in ("wall_time", "peak_memory") and a0[v].dtype.kind != "O")
+                   if v not in ("wall_time", "cpu_time", "peak_memory") and a0[v].dtype.kind != "O")
         res["ratio_workers_to_in_process"] = res["workers_2"]["points_per_minute"] / res["in_process"]["points_per_minute"]
         res["identical_numbers"] = bool(same)
         res["command"] = f"python -m studies.phase_map throughput --grains {a.grains}"

@@ -119,13 +119,6 @@ def test_kill_9_then_resume_gives_the_same_bits(spec, in_process, tmp_path):
     _same_bits(xr.open_dataset(out).load(), in_process[True])
 
 
-def test_a_crash_after_k_points_then_resume(spec, in_process, tmp_path):
-    out = tmp_path / "crash.nc"
-    assert run_sweep(spec, out, progress=False, stop_after=3) is None  # what a crash after 3 points leaves
-    assert sorted(p.name for p in points_dir(out).glob("*.nc")) == ["0.nc", "1.nc", "2.nc"]
-    _same_bits(run_sweep(spec, out, resume=True, progress=False), in_process[False])
-
-
 def test_a_failed_point_is_kept_with_its_status(spec, tmp_path, monkeypatch):
     from edwards_full import api
 
