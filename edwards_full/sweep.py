@@ -11,11 +11,12 @@ vary, as a product grid (``axes``) or an explicit list (``points``)::
 A field is a scene field by its dotted path (``fabric.epsilon``, ``fabric.kind``, ``stress.w_x``,
 ``protocol``; ``stress.ratio`` sets <w_x>/<w_y> at the base scene's <t>), a settings field
 (``method``, ``k``, ``n_grains``, ``grid.n_x``, ...), or ``seed``: replica labels (every point has
-its own seed anyway).  Everything is checked before any solve (:class:`~edwards_full.errors.SweepError`,
+its own seed anyway; with ``"seeds": "replica"`` the points of one replica share theirs: common
+random numbers across the other fields).  Everything is checked before any solve (:class:`~edwards_full.errors.SweepError`,
 one line naming the field or the point).
 
 Each point is one :func:`~edwards_full.api.solve`, seeded by :func:`point_seed`, a
-``SeedSequence(sweep seed)`` child keyed by the point's index: never by the order points finish,
+``SeedSequence(sweep seed)`` child keyed by the point's index (or its replica, :meth:`SweepSpec.seed_of`): never by the order points finish,
 so the executor and the worker count change no bit.  A finished point is written at once,
 atomically, as ``<out>.points/<index>.nc`` (a solution file with the ``sweep_*`` attributes of
 :data:`edwards_full.schema.SWEEP`; a stub with the status where nothing could be computed);
@@ -59,7 +60,7 @@ __all__ = ["SweepSpec", "Point", "load_spec", "parse_spec", "point_seed", "run_s
            "combine", "collect", "prepare", "points_dir", "TIMING_VARIABLES", "SPEC_KEYS", "plot_sweep", "check_scheduler"]
 
 #: the keys of a sweep specification
-SPEC_KEYS = ("description", "scene", "config", "seed", "axes", "points")
+SPEC_KEYS = ("description", "scene", "config", "seed", "seeds", "axes", "points")
 
 #: measured, not computed: the only variables of a combined file that differ between runs
 TIMING_VARIABLES = ("wall_time", "cpu_time", "peak_memory")
@@ -123,6 +124,17 @@ class SweepSpec:
     values: tuple[tuple, ...]
     grid: bool = True
     description: str = ""
+    seeds: str = "index"
+
+    def seed_of(self, point: Point) -> int:
+        """The point's seed: :func:`point_seed` of its index, or with ``seeds = "replica"`` of its position on
+        the ``seed`` axis (common random numbers: every point of one replica draws the same grains and
+        candidates whatever the other fields, as a study of one field's effect wants)."""
+        if self.seeds == "replica":
+            if self.grid:
+                return point_seed(self.seed, point.position[self.fields.index("seed")])
+            return point_seed(self.seed, int(point.values["seed"]))
+        return point_seed(self.seed, point.index)
 
     # -- the points ---------------------------------------------------------------------------------
     @property
@@ -195,6 +207,8 @@ class SweepSpec:
     def to_json(self) -> str:
         """Canonical JSON (what a points directory records: a resume must be of the same sweep)."""
         body = {"scene": self.scene, "config": self.config, "seed": self.seed, "description": self.description}
+        if self.seeds != "index":
+            body["seeds"] = self.seeds
         if self.grid:
             body["axes"] = [[f, list(v)] for f, v in zip(self.fields, self.values)]
         else:
@@ -290,7 +304,18 @@ def parse_spec(data: Any, where: str = "sweep") -> SweepSpec:
         raise SweepError(f"{where}: a field is given twice ({names})")
     if "stress.ratio" in names and ({"stress.w_x", "stress.w_y"} & set(names)):
         raise SweepError(f"{where}: stress.ratio and stress.w_x / stress.w_y set the same loads; vary one")
-    spec = SweepSpec(scene, config, seed, tuple(names), tuple(values), grid, str(data.get("description", "")))
+    seeds = data.get("seeds", "index")
+    if seeds not in ("index", "replica"):
+        raise SweepError(f"{where}: seeds must be 'index' (each point its own) or 'replica' (one per value of the "
+                         f"seed axis), got {seeds!r}")
+    if seeds == "replica":
+        if "seed" not in names:
+            raise SweepError(f"{where}: seeds = 'replica' needs a seed axis (the replicas)")
+        if not grid and not all(isinstance(row[names.index("seed")], int) and row[names.index("seed")] >= 0
+                                for row in values):
+            raise SweepError(f"{where}: seeds = 'replica' in a list needs integer seed labels >= 0")
+    spec = SweepSpec(scene, config, seed, tuple(names), tuple(values), grid, str(data.get("description", "")),
+                     seeds)
     for pt in spec.points():  # every value and every rule of the method, before any work
         try:
             sc, cfg = spec.scene_config(pt)
@@ -602,7 +627,7 @@ def collect(spec: SweepSpec, out: str | os.PathLike, warm: bool = False) -> xr.D
         else:
             sc, cfg = spec.scene_config(p)
             dss.append(xr.Dataset(attrs={"converged": 0, "status": "pending", "message": "not solved yet",
-                                         "scene": sc.to_json(), "seed": point_seed(spec.seed, p.index),
+                                         "scene": sc.to_json(), "seed": spec.seed_of(p),
                                          "sweep_index": p.index, "sweep_start": "", "sweep_start_index": -1,
                                          "sweep_warnings": "", "sweep_wall_time": np.nan, "sweep_cpu_time": np.nan,
                                          "sweep_peak_memory": np.nan}))
@@ -660,7 +685,7 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     done = {i for i, p in path_of.items() if p.exists()}
     todo = [p for p in pts if p.index not in done]
     payload = {p.index: {"index": p.index, "scene": s.to_json(), "config": c.to_json(),
-                         "seed": point_seed(spec.seed, p.index), "values": json.dumps(p.values)}
+                         "seed": spec.seed_of(p), "values": json.dumps(p.values)}
                for p in todo for s, c in [spec.scene_config(p)]}
     show = _Progress(len(pts), len(done)) if progress else None
     failed = 0

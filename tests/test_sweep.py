@@ -188,3 +188,17 @@ def test_the_names_are_the_schema_s(in_process):
     documented = {a.name for g in schema.SWEEP for a in g.attrs}
     assert set(ds.attrs) <= documented, set(ds.attrs) - documented
     assert set(schema.required_variables("sweep")) <= set(ds.variables) | {"(axis)"}
+
+
+def test_replica_seeds_are_common_across_the_other_fields():
+    """``"seeds": "replica"``: one seed per value of the seed axis, shared by every other field (common random
+    numbers); the default: every point its own."""
+    grid = parse_spec({**SPEC, "axes": {"k": [4, 8], "seed": [0, 1]}, "config": {"method": "full"},
+                       "seeds": "replica"})
+    seeds = [grid.seed_of(p) for p in grid.points()]  # (k, seed) in C order
+    assert seeds[0] == seeds[2] and seeds[1] == seeds[3] and seeds[0] != seeds[1]
+    assert seeds[:2] == [point_seed(5, 0), point_seed(5, 1)]
+    default = parse_spec({**SPEC, "axes": {"k": [4, 8], "seed": [0, 1]}, "config": {"method": "full"}})
+    assert len({default.seed_of(p) for p in default.points()}) == 4
+    with pytest.raises(SweepError, match="needs a seed axis"):
+        parse_spec({**SPEC, "seeds": "replica"})
