@@ -402,6 +402,8 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
         warnings.simplefilter("always")
         try:
             sol = solve(scene, config, payload["seed"], start=start)
+            if sol.result.status == "interrupted":  # Ctrl-C inside the solve: not a finished point
+                raise KeyboardInterrupt
             ds = sol.dataset.copy()
         except SolverFailure as err:
             message = str(err)
@@ -759,7 +761,8 @@ def _n_workers(client) -> int:
 
 
 # -- figures --------------------------------------------------------------------------------------------
-STATUS_CODES = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "interrupted": 3, "failed": 4}
+STATUS_CODES = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "interrupted": 3, "failed": 4,
+                "pending": 5}
 
 
 def plot_sweep(ds: xr.Dataset, outdir: str | os.PathLike) -> list[Path]:
@@ -781,8 +784,8 @@ def plot_sweep(ds: xr.Dataset, outdir: str | os.PathLike) -> list[Path]:
         dims = list(st.dims)
     rest = dims[2:]
     panels = list(product(*(range(ds.sizes[d]) for d in rest))) or [()]
-    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#999999", "#000000"])
-    norm = BoundaryNorm(np.arange(-0.5, 5.5), cmap.N)
+    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#999999", "#000000", "#dddddd"])
+    norm = BoundaryNorm(np.arange(-0.5, 6.5), cmap.N)
     written = []
     for what in ("status", "pf0"):
         fig = new_figure((4.2 * len(panels), 3.8))
@@ -808,8 +811,8 @@ def plot_sweep(ds: xr.Dataset, outdir: str | os.PathLike) -> list[Path]:
             ax.set_ylabel(dims[0])
             ax.set_title(", ".join(f"{d} = {ds[d].values[i]}" for d, i in isel.items()) or "", fontsize=8)
         if what == "status":
-            fig.suptitle("status (green converged, orange stress target missed, red not converged, "
-                         "black failed); iterations", fontsize=8)
+            fig.suptitle("status: green converged, orange stress target missed,\nred not converged, grey "
+                         "interrupted, black failed, light pending; the iterations", fontsize=8)
         path = outdir / f"{what}_map.png"
         save_figure(fig, path)
         written.append(path)
