@@ -105,3 +105,15 @@ class KBiasWarning(RuntimeWarning):
 
 class WeightDegeneracyWarning(RuntimeWarning):
     """The importance weights collapsed onto few candidates (mean per-grain ESS below 30 %)."""
+
+
+# -- measured contact forces and packings (edwards_full.contacts, edwards_full.packings) -------------------
+class ContactsError(ValueError):
+    """A contact-force file that cannot be read as forces (missing column, negative force, ...): one line."""
+
+
+class PackingError(RuntimeError):
+    """The packing engine (LAMMPS) is missing, or a packing could not be made within the redraw budget."""
+
+
+__all__ += ["ContactsError", "PackingError"]

@@ -56,11 +56,13 @@ def check_writable(path: str | os.PathLike) -> Path:
     return p
 
 
-def write(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write atomically (temporary file, then rename): a crash never leaves half a file."""
+def write(ds: xr.Dataset, path: str | os.PathLike, encoding: dict | None = None) -> Path:
+    """Write atomically (temporary file, then rename): a crash never leaves half a file.
+
+    ``encoding`` is xarray's per-variable encoding (e.g. compression), as for ``Dataset.to_netcdf``."""
     p = check_writable(path)
     tmp = p.with_name(p.name + ".part")
-    ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+    ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
     os.replace(tmp, p)
     return p
 

@@ -348,8 +348,57 @@ SAMPLE: tuple[Group, ...] = (
     )),
 )
 
-FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE}
-_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample") for g in FILES[f] for n in g.names}
+# -- the contact file -------------------------------------------------------------------------------------
+_PER_PACKING = " of each packing"
+CONTACTS: tuple[Group, ...] = (
+    Group("Contacts", "One entry per contact of every packing (rattlers removed by `edwards-full packings`).", (
+        Name("force", ("contact",), "contact force magnitude", "force", required=True,
+             note="float32; for packings in units of the spring constant times the small diameter"),
+        Name("theta", ("contact",), "contact angle: direction from grain_i to grain_j", "radian",
+             note="[0, 2 pi); NaN where unknown"),
+        Name("grain_i", ("contact",), "id of the first grain (-1 where unknown)", note="unique within a packing"),
+        Name("grain_j", ("contact",), "id of the second grain (-1 where unknown)"),
+        Name("packing_index", ("contact",), "packing id of the contact", note="a value of the coordinate packing"),
+    )),
+    Group("Packings", "One value per packing (written by `edwards-full packings`; a contact file from elsewhere "
+          "may lack them).  Every packing was checked before it was kept.", (
+        _coord("packing", "packing id", grid="0, 1, ... (int32)"),
+        Name("pressure", ("packing",), "pressure (sigma_xx + sigma_yy)/2" + _PER_PACKING,
+             "spring constant", note="2D: force per length, contacts only"),
+        Name("pressure_target", ("packing",), "target pressure" + _PER_PACKING, "spring constant"),
+        Name("pressure_error", ("packing",), "largest relative error of the principal stresses against "
+             "their targets" + _PER_PACKING, note="kept below 0.01"),
+        Name("stress_xx", ("packing",), "stress sigma_xx" + _PER_PACKING, "spring constant"),
+        Name("stress_yy", ("packing",), "stress sigma_yy" + _PER_PACKING, "spring constant"),
+        Name("stress_xy", ("packing",), "stress sigma_xy" + _PER_PACKING, "spring constant"),
+        Name("Z", ("packing",), "mean contact number of the non-rattler grains" + _PER_PACKING),
+        Name("packing_fraction", ("packing",), "area fraction of all grains" + _PER_PACKING),
+        Name("rattler_fraction", ("packing",), "fraction of grains removed as rattlers (fewer than 3 contacts, "
+             "recursively)" + _PER_PACKING),
+        Name("n_grains", ("packing",), "grains in the box" + _PER_PACKING),
+        Name("n_contacts", ("packing",), "contacts between non-rattler grains" + _PER_PACKING),
+        Name("force_balance", ("packing",), "largest net force on a non-rattler grain over the mean contact "
+             "force" + _PER_PACKING, note="kept below 1e-6"),
+        Name("seed", ("packing",), "seed of the random start" + _PER_PACKING),
+        Name("box_x", ("packing",), "box length along x" + _PER_PACKING, "small diameter"),
+        Name("box_y", ("packing",), "box length along y" + _PER_PACKING, "small diameter"),
+        Name("n_minimisations", ("packing",), "energy minimisations the packing took" + _PER_PACKING),
+        Name("packing_seconds", ("packing",), "seconds to make the packing" + _PER_PACKING, "s"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full contact forces"),
+        Attr("source", "edwards_full VERSION"), Attr("edwards_full_contacts", "1", required=True),
+        Attr("n_contacts", "contacts in the file"), Attr("n_packings", "packings in the file"),
+        Attr("engine", "the engine and its version (e.g. LAMMPS 20250722)"),
+        Attr("protocol", "how the packings were made, in words"),
+        Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
+             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
+             "the protocol's parameters (packings)"),
+    )),
+)
+
+FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE,
+                                     "contacts": CONTACTS}
+_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample", "contacts") for g in FILES[f] for n in g.names}
 
 
 # -- building variables ---------------------------------------------------------------------------------
@@ -389,6 +438,9 @@ _FILE_INTRO = {
     "solution": ("The solution file", "Written by `edwards-full solve` / `Solution.to_netcdf` (NetCDF-4, engine "
                  "netCDF4), read by `edwards_full.io.read`, which refuses a file lacking a **required** name."),
     "checkpoint": ("The checkpoint", "Written by `edwards-full solve --checkpoint`, read by `--resume`."),
+    "contacts": ("The contact file", "Measured contact forces (`edwards_full.contacts`): written by `edwards-full "
+                 "packings`, read by `edwards_full.contacts.read` and `edwards-full compare`.  Forces and angles are "
+                 "float32, every variable zlib-compressed."),
     "sample": ("The sample file", "Written by `edwards-full sample` / `edwards_full.sampling.sample`: fixed-bin "
                "sums over every chunk (float64), each statistic's names below."),
 }
