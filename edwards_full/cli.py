@@ -6,6 +6,8 @@
     edwards-full scene --default
     edwards-full main [--out DIR] [--grains N] [--seed S]
     edwards-full sample SOLUTION.nc --grains N --seed S --stat NAME [--stat NAME ...] --out STATS.nc
+    edwards-full compare FORCES [FORCES ...] --solution SOL.nc [--solution SOL2.nc ...] --out CMP.nc
+                         [--figures DIR] [--subset all|z4|z4-pairs]
 
 Bad arguments exit with status 2 and one line naming the problem, before any computation
 (every method rule included: :meth:`edwards_full.solver.Solver.check`).  A new subcommand is one
@@ -333,6 +335,96 @@ def sample_command(args, usage_error) -> int:
         if res.attrs["solver_warnings"]:
             sys.stderr.write(f"edwards-full: warning: {res.attrs['solver_warnings']}\n")
     return 130 if res.attrs["partial"] else 0
+
+
+# -- measured forces: compare (edwards_full.compare) ------------------------------------------------------
+def _parse_columns(text: str | None) -> dict | None:
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        key, sep, val = part.partition("=")
+        if not sep or key.strip() not in ("f", "fx", "fy", "theta", "i", "j", "packing"):
+            raise UsageError(f"--columns wants KEY=COLUMN pairs with KEY in f, fx, fy, theta, i, j, packing; got {part!r}")
+        out[key.strip()] = val.strip()
+    return out
+
+
+@command("compare", "hold measured contact forces against solutions (L1, KS, weak forces, tail; bootstrap)",
+         arg("forces", nargs="+", help="contact files: CSV, LAMMPS local dump or the package's NetCDF"),
+         arg("--solution", action="append", required=True, help="a solution file (repeat for several)"),
+         arg("--label", action="append", default=None, help="a label per --solution (default: its method)"),
+         arg("--out", required=True),
+         arg("--figures", default=None, help="directory for the figures"),
+         arg("--subset", default="all", choices=["all", "z4", "z4-pairs"]),
+         arg("--columns", default=None, help="LAMMPS dump columns, e.g. f=c_2[2],i=c_1[1],j=c_1[2]"),
+         arg("--boot", type=int, default=1000, help="bootstrap replicas"),
+         arg("--seed", type=int, default=0),
+         arg("--quiet", action="store_true"))
+def _cmd_compare(args) -> int:
+    from .compare import closest, compare, plot_comparison, solution_law
+    from .contacts import ContactsError, read as read_contacts
+    from .io import NotASolutionError, check_writable, read, write
+
+    if args.boot < 20:
+        raise UsageError(f"--boot must be >= 20 for a 95 % interval, got {args.boot}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.label is not None and len(args.label) != len(args.solution):
+        raise UsageError(f"{len(args.label)} --label for {len(args.solution)} --solution")
+    try:
+        out = check_writable(args.out)
+        if args.figures:
+            Path(args.figures).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(str(err)) from None
+    columns = _parse_columns(args.columns)
+    try:
+        data = [read_contacts(p, columns) for p in args.forces]
+        for d in data:
+            if args.subset != "all":
+                d.coordination()  # the subsets need the grain ids: say so before any work
+    except ContactsError as err:
+        raise UsageError(str(err)) from None
+    sols, sources = {}, {}
+    for k, path in enumerate(args.solution):
+        try:
+            ds = read(path)
+        except NotASolutionError as err:
+            raise UsageError(str(err)) from None
+        label = args.label[k] if args.label else ds.attrs["method"] + ("" if ds.attrs["method"] not in sols else f"-{k}")
+        if label in sols:
+            raise UsageError(f"two solutions labelled {label!r}: give --label")
+        try:
+            solution_law(ds, label)
+        except ContactsError as err:
+            raise UsageError(str(err)) from None
+        sols[label], sources[label] = ds, str(path)
+    try:
+        res = compare(data, sols, subset=args.subset, n_boot=args.boot, seed=args.seed, sources=sources)
+    except ContactsError as err:
+        raise UsageError(str(err)) from None
+    res.attrs["history"] = "edwards-full compare " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
+    write(res, out)
+    if args.figures:
+        plot_comparison(res, args.figures)
+    if not args.quiet:
+        a = res.attrs
+        sys.stderr.write(f"[compare] {a['n_contacts']:,d} contacts of {a['n_packings']} packings ({a['subset']}); "
+                         f"P_f(f<0.1) = {float(res.P_small_data):.3f} [{float(res.P_small_data_lo):.3f}, "
+                         f"{float(res.P_small_data_hi):.3f}], tail rate {float(res.tail_rate_data[0]):.3f}; "
+                         f"L1 noise floor {float(res.L1_noise_floor):.4f}\n")
+        for k, lab in enumerate(res.solution.values):
+            sys.stderr.write(f"[compare] {lab}: L1 {float(res.L1[k]):.4f} [{float(res.L1_lo[k]):.4f}, "
+                             f"{float(res.L1_hi[k]):.4f}] (excess {float(res.L1_excess[k]):+.4f}), KS "
+                             f"{float(res.KS[k]):.4f}, P_f(f<0.1) {float(res.P_small_solution[k]):.3f}, tail "
+                             f"{float(res.tail_rate_solution[k, 0]):.3f}\n")
+        if len(sols) > 1:
+            for stat in ("L1", "KS", "P_small", "tail"):
+                best, margin = closest(res, stat)
+                sys.stderr.write(f"[compare] closest by {stat}: {best} (by {margin:.1f} SE)\n")
+        sys.stderr.write(f"[compare] wrote {out}\n")
+    return 0
 
 
 class _Parser(argparse.ArgumentParser):

@@ -396,9 +396,67 @@ CONTACTS: tuple[Group, ...] = (
     )),
 )
 
+# -- the comparison file ----------------------------------------------------------------------------------
+_BOOT = " (bootstrap percentile 2.5 %)", " (bootstrap percentile 97.5 %)", " (bootstrap standard error)"
+COMPARISON: tuple[Group, ...] = (
+    Group("Comparison", "`edwards-full compare`: the data's P_f (f = F/<F> per packing over the subset) against "
+          "each solution's; intervals by the bootstrap over packings (over contacts with one packing).", (
+        _coord("solution", "label of the solution (its method, or the label given)", grid="one per --solution"),
+        _coord("solution2", "label of the solution (second index of the z_* matrices)"),
+        _coord("tail_window", "window of f of the tail fit", grid="1.5-4, 1-3"),
+        _coord("theta_bin", "contact angle (bin centres)", "radian", grid="centres of 36 bins on [0, 2 pi]"),
+        Name("P_f_data", ("f",), "histogram density of the data's f on the solutions' grid", required=True),
+        Name("P_f_data_lo", ("f",), "P_f_data" + _BOOT[0]),
+        Name("P_f_data_hi", ("f",), "P_f_data" + _BOOT[1]),
+        Name("P_f_solution", ("solution", "f"), "P_f of each solution (renormalised on [0, 8])", required=True),
+        Name("L1", ("solution",), "L1 distance of P_f, data against solution (with the data's mass beyond f = 8)",
+             required=True),
+        Name("L1_lo", ("solution",), "L1" + _BOOT[0]),
+        Name("L1_hi", ("solution",), "L1" + _BOOT[1]),
+        Name("L1_se", ("solution",), "L1" + _BOOT[2]),
+        Name("L1_noise_floor", (), "mean L1 of a bootstrap replica against the data: the L1 sampling noise makes"),
+        Name("L1_excess", ("solution",), "L1 - L1_noise_floor: what the law's shape adds to the noise",
+             note="about 0 (within L1_se) for forces drawn from the solution's own law"),
+        Name("KS", ("solution",), "Kolmogorov-Smirnov distance to the solution's CDF (scipy.stats.kstest)",
+             required=True),
+        Name("KS_lo", ("solution",), "KS" + _BOOT[0]),
+        Name("KS_hi", ("solution",), "KS" + _BOOT[1]),
+        Name("KS_se", ("solution",), "KS" + _BOOT[2]),
+        Name("P_small_data", (), "data's P_f averaged over f < 0.1", required=True),
+        Name("P_small_data_lo", (), "P_small_data" + _BOOT[0]),
+        Name("P_small_data_hi", (), "P_small_data" + _BOOT[1]),
+        Name("P_small_data_se", (), "P_small_data" + _BOOT[2]),
+        Name("P_small_solution", ("solution",), "solution's P_f averaged over f < 0.1"),
+        Name("tail_rate_data", ("tail_window",), "data's exponential tail rate on the window",
+             note="maximum likelihood of an exponential truncated to the window", required=True),
+        Name("tail_rate_data_lo", ("tail_window",), "tail_rate_data" + _BOOT[0]),
+        Name("tail_rate_data_hi", ("tail_window",), "tail_rate_data" + _BOOT[1]),
+        Name("tail_rate_data_se", ("tail_window",), "tail_rate_data" + _BOOT[2]),
+        Name("tail_rate_solution", ("solution", "tail_window"), "solution's exponential tail rate on the window",
+             note="the same estimator on the solution's P_f"),
+        Name("z_L1", ("solution", "solution2"), "(L1 of A - L1 of B) over its paired bootstrap standard error",
+             note="negative: A closer"),
+        Name("z_KS", ("solution", "solution2"), "(KS of A - KS of B) over its paired bootstrap standard error"),
+        Name("z_P_small", ("solution", "solution2"), "(|P_small error| of A - of B) over its paired standard error"),
+        Name("z_tail", ("solution", "solution2"), "(|tail rate error| of A - of B), window 1.5-4, over its paired "
+             "standard error"),
+        Name("P_theta_data", ("theta_bin",), "data's contact-angle density times 2 pi (1 = isotropic)",
+             note="only where every angle is known"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full comparison of measured forces (SUBSET)"),
+        Attr("source", "edwards_full VERSION"), Attr("subset", "all, z4 or z4-pairs", required=True),
+        Attr("n_contacts, n_packings", "contacts and packings of the subset"),
+        Attr("bootstrap, n_boot, seed, interval", "the bootstrap: units (packings or contacts), replicas, seed"),
+        Attr("data_sources, solution_sources, solution_scenes", "where the data and the solutions came from"),
+        Attr("tail_windows", "the windows of the tail fit"), Attr("normalisation", "f = F/<F>, in words"),
+        Attr("epsilon_data, phi_data", "the data's angle law fitted to 1 + epsilon cos 2(theta - phi) (moments)"),
+        Attr("history", "the command line"),
+    )),
+)
+
 FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE,
-                                     "contacts": CONTACTS}
-_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample", "contacts") for g in FILES[f] for n in g.names}
+                                     "contacts": CONTACTS, "comparison": COMPARISON}
+_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample", "contacts", "comparison") for g in FILES[f] for n in g.names}
 
 
 # -- building variables ---------------------------------------------------------------------------------
@@ -441,6 +499,7 @@ _FILE_INTRO = {
     "contacts": ("The contact file", "Measured contact forces (`edwards_full.contacts`): written by `edwards-full "
                  "packings`, read by `edwards_full.contacts.read` and `edwards-full compare`.  Forces and angles are "
                  "float32, every variable zlib-compressed."),
+    "comparison": ("The comparison file", "Written by `edwards-full compare` / `edwards_full.compare.compare`."),
     "sample": ("The sample file", "Written by `edwards-full sample` / `edwards_full.sampling.sample`: fixed-bin "
                "sums over every chunk (float64), each statistic's names below."),
 }

@@ -127,3 +127,80 @@ def test_angle_fit_recovers_epsilon_and_phi():
     c = Contacts(np.ones(th.size), th, None, None, None)
     e, p = c.angle_moments()
     assert abs(e - eps) < 5 * math.sqrt(2 / th.size) and abs(p - phi) < 0.05
+
+
+# -- compare ------------------------------------------------------------------------------------------------
+def _drawn(law, n_packings, per, rng, shift=0.0):
+    from edwards_full.compare import draw_from_law
+
+    f = draw_from_law(law, n_packings * per, rng) + shift
+    ids = np.arange(f.size)
+    return Contacts(f, None, 2 * ids, 2 * ids + 1, np.repeat(np.arange(n_packings), per))
+
+
+@pytest.fixture(scope="module")
+def own_and_shifted(small_full):
+    """40 packings of 2000 forces from the solution's own P_f, and 40 from the law shifted by 0.1 (then
+    normalised by the mean: fewer weak forces, a faster tail)."""
+    from edwards_full.compare import compare, solution_law
+
+    law = solution_law(small_full.dataset)
+    rng = np.random.default_rng(20)
+    own = compare(_drawn(law, 40, 2000, rng), {"full": small_full.dataset}, n_boot=400, seed=1)
+    shifted = compare(_drawn(law, 40, 2000, rng, shift=0.1), {"full": small_full.dataset}, n_boot=400, seed=1)
+    return own, shifted
+
+
+def test_compare_own_law_is_within_noise_and_a_shifted_law_is_told_apart(own_and_shifted):
+    """Forces drawn from the solution's own law: L1 - noise floor within 3 bootstrap SE of 0, the weak-force
+    fraction and the tail rate inside their 95 % intervals (the statistics use the same estimator on both
+    sides).  A shifted law: L1 excess > 5 SE and P_f(f < 0.1) outside its interval.  A comparison ignoring
+    the data gives the two sets the same numbers and fails one of the two."""
+    own, shifted = own_and_shifted
+    se = float(own.L1_se[0])
+    assert abs(float(own.L1_excess[0])) < 3 * se, (float(own.L1_excess[0]), se)
+    assert float(own.P_small_data_lo) <= float(own.P_small_solution[0]) <= float(own.P_small_data_hi)
+    assert float(own.tail_rate_data_lo[0]) <= float(own.tail_rate_solution[0, 0]) <= float(own.tail_rate_data_hi[0])
+    # KS of n = 80 000 draws: below the 99 % Kolmogorov critical value 1.63 / sqrt(n)
+    assert float(own.KS[0]) < 1.63 / math.sqrt(80_000)
+    assert float(shifted.L1_excess[0]) > 5 * float(shifted.L1_se[0])
+    assert float(shifted.P_small_data_hi) < float(shifted.P_small_solution[0])
+    assert float(shifted.KS_lo[0]) > float(own.KS_hi[0])
+
+
+def test_compare_tail_rate_estimator_is_exact_on_an_exponential():
+    """The truncated-exponential MLE on [1.5, 4] recovers the rate of exponential draws: SE about
+    rate / sqrt(n in window) = 2 / sqrt(4000); tolerance 4 SE."""
+    from edwards_full.compare import tail_rate_mle
+
+    rng = np.random.default_rng(5)
+    x = rng.exponential(0.5, 2_000_000)
+    w = x[(x >= 1.5) & (x < 4.0)] - 1.5
+    assert abs(tail_rate_mle(w.mean(), 2.5) - 2.0) < 4 * 2.0 / math.sqrt(w.size)
+
+
+def test_compare_command_writes_the_file_and_figures(tmp_path, capsys, small_full_path, small_msa):
+    from edwards_full.cli import main
+    from edwards_full.compare import draw_from_law, solution_law
+    from tests.test_schema import _check_against_table
+
+    rng = np.random.default_rng(2)
+    law = solution_law(xr.open_dataset(small_full_path))
+    th = rng.uniform(0, 2 * np.pi, 6000)
+    c = Contacts(draw_from_law(law, 6000, rng), th, np.arange(6000), np.arange(6000) + 6000,
+                 np.repeat(np.arange(3), 2000))
+    c.to_netcdf(tmp_path / "forces.nc")
+    small_msa.to_netcdf(tmp_path / "msa.nc")
+    out = tmp_path / "cmp.nc"
+    code = main(["compare", str(tmp_path / "forces.nc"), "--solution", str(small_full_path), "--solution",
+                 str(tmp_path / "msa.nc"), "--out", str(out), "--figures", str(tmp_path / "fig"), "--boot", "100"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    ds = xr.open_dataset(out)
+    assert list(ds.solution.values) == ["full", "msa-1"] and "closest by L1" in err
+    _check_against_table(ds, "comparison")
+    assert {p.name for p in (tmp_path / "fig").iterdir()} == {"P_f_linear.png", "P_f_log.png", "P_theta.png"}
+    code = main(["compare", str(FIX / "good_f.csv"), "--solution", str(small_full_path), "--out",
+                 str(tmp_path / "x.nc"), "--subset", "z4"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "grain ids" in err[0] and not (tmp_path / "x.nc").exists()
