@@ -8,6 +8,7 @@
     edwards-full sample SOLUTION.nc --grains N --seed S --stat NAME [--stat NAME ...] --out STATS.nc
     edwards-full compare FORCES [FORCES ...] --solution SOL.nc [--solution SOL2.nc ...] --out CMP.nc
                          [--figures DIR] [--subset all|z4|z4-pairs]
+    edwards-full packings --grains N --packings M --pressure P [--stress-ratio R] --seed S --out PACKINGS.nc
 
 Bad arguments exit with status 2 and one line naming the problem, before any computation
 (every method rule included: :meth:`edwards_full.solver.Solver.check`).  A new subcommand is one
@@ -424,6 +425,59 @@ def _cmd_compare(args) -> int:
                 best, margin = closest(res, stat)
                 sys.stderr.write(f"[compare] closest by {stat}: {best} (by {margin:.1f} SE)\n")
         sys.stderr.write(f"[compare] wrote {out}\n")
+    return 0
+
+
+# -- jammed packings from LAMMPS (edwards_full.packings, extra [dem]) ---------------------------------------
+@command("packings", "jammed packings from LAMMPS (O'Hern protocol), checked, as a contact file",
+         arg("--grains", type=int, default=1000),
+         arg("--packings", type=int, default=40),
+         arg("--pressure", type=float, required=True, help="target pressure, units of the spring constant"),
+         arg("--stress-ratio", type=float, default=1.0, dest="stress_ratio", help="target sigma_xx / sigma_yy"),
+         arg("--seed", type=int, default=0),
+         arg("--max-redraws", type=int, default=None, dest="max_redraws",
+             help="packings allowed to fail before giving up (default: --packings)"),
+         arg("--out", required=True),
+         arg("--quiet", action="store_true"))
+def _cmd_packings(args) -> int:
+    from .errors import PackingError
+    from .io import check_writable
+    from .packings import PackingProtocol, load_lammps, make_packings
+
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.packings < 1:
+        raise UsageError(f"--packings must be >= 1, got {args.packings}")
+    try:
+        proto = PackingProtocol(n_grains=args.grains, pressure=args.pressure, stress_ratio=args.stress_ratio)
+        out = check_writable(args.out)
+        load_lammps()
+    except (PackingError, OSError) as err:
+        raise UsageError(str(err)) from None
+
+    def show(seed, pk):
+        if not args.quiet:
+            tag = "kept" if pk.ok else f"REDRAWN ({pk.why})"
+            sys.stderr.write(f"[packings] seed {seed}: p = {pk.pressure:.4g}, sxx/syy = {pk.stress[0] / pk.stress[1]:.3f}, "
+                             f"Z = {pk.Z:.3f}, net force {pk.force_balance:.1e}, phi = {pk.packing_fraction:.4f}, "
+                             f"{pk.n_minimisations} minimisations, {pk.seconds:.1f} s: {tag}\n")
+            sys.stderr.flush()
+
+    try:
+        contacts = make_packings(proto, args.packings, args.seed, max_redraws=args.max_redraws, progress=show)
+    except PackingError as err:
+        sys.stderr.write(f"edwards-full: {err}\n")
+        return 3
+    contacts.attrs["history"] = ("edwards-full packings --grains {} --packings {} --pressure {:g} --stress-ratio {:g} "
+                                 "--seed {}".format(args.grains, args.packings, args.pressure, args.stress_ratio,
+                                                    args.seed))
+    contacts.to_netcdf(out)
+    if not args.quiet:
+        m = contacts.meta
+        sys.stderr.write(f"[packings] {contacts.n_packings} packings ({contacts.attrs['n_redrawn']} redrawn): Z "
+                         f"{m['Z'].mean():.3f}, pressure error mean {m['pressure_error'].mean():.1e} worst "
+                         f"{m['pressure_error'].max():.1e}, net force worst {m['force_balance'].max():.1e}, "
+                         f"{m['packing_seconds'].mean():.1f} s a packing; wrote {out}\n")
     return 0
 
 
