@@ -15,8 +15,10 @@ on [0, 8]) and held against each solution's P_f by four statistics:
   and [1, 3]), fitted as the maximum-likelihood rate of an exponential truncated to the window,
   the same estimator for the data and for the solution's P_f (whose window mean it takes).
 
-Intervals are bootstrap percentiles (95 %) over packings, or over contacts where there is one
-packing; standard errors are the replicas' standard deviation.  Which solution is closer is
+Intervals are 95 % bootstrap intervals over packings, or over contacts where there is one packing:
+percentiles for the data's own statistics (P_f, P_small, the tail rate), the basic (reflected)
+interval for the distances L1 and KS (their replicas are biased upwards by the resampling); standard
+errors are the replicas' standard deviation.  Which solution is closer is
 decided per statistic on the paired replicas (the same resampled data against both): ``z_*`` is
 (distance to A - distance to B) over the standard error of that difference, where the distance
 is the L1 or KS itself, or |data - solution| for P_small and the tail rate.  The solutions' own
@@ -190,6 +192,15 @@ def _ks_weighted(f_sorted: np.ndarray, w: np.ndarray, cdf_sorted: np.ndarray) ->
     return d.max(axis=1)
 
 
+def _basic(point: np.ndarray, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The basic (reflected) bootstrap interval [2 x - q97.5, 2 x - q2.5] of a distance.
+
+    A distance's replicas lie above it (resampling adds noise to the noise the data already has), so
+    their percentiles would bracket a biased value; reflected, the interval reaches down to 0 for data
+    drawn from the law itself."""
+    return 2 * point - qs[1], 2 * point - qs[0]
+
+
 def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.Dataset], *, subset: str = "all",
             n_boot: int = 1000, seed: int = 0, sources: Mapping[str, str] | None = None) -> xr.Dataset:
     """Hold measured contact forces against solutions.
@@ -280,15 +291,16 @@ def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.
     L1 = point["L1"][0]
     L1_sd = reps["L1"].std(axis=0, ddof=1)
     v["L1"] = variable("L1", L1)
-    v["L1_lo"], v["L1_hi"] = (variable(n_, x) for n_, x in zip(("L1_lo", "L1_hi"), q(reps["L1"])))
+    lo, hi = _basic(L1, q(reps["L1"]))
+    v["L1_lo"], v["L1_hi"] = variable("L1_lo", lo), variable("L1_hi", hi)
     v["L1_se"] = variable("L1_se", L1_sd)
     v["L1_noise_floor"] = variable("L1_noise_floor", L1_floor)
     v["L1_excess"] = variable("L1_excess", L1 - L1_floor)
     v["KS"] = variable("KS", ks)
     # the exact KS is the point; the replicas' binned-free weighted KS gives its spread
     ks_self = np.array([_ks_weighted(fs, np.ones((1, fs.size)), c)[0] for c in cdfs])
-    lo_hi = q(ks_rep) + (ks - ks_self)[None, :]
-    v["KS_lo"], v["KS_hi"] = variable("KS_lo", lo_hi[0]), variable("KS_hi", lo_hi[1])
+    lo, hi = _basic(ks, q(ks_rep) + (ks - ks_self)[None, :])
+    v["KS_lo"], v["KS_hi"] = variable("KS_lo", lo), variable("KS_hi", hi)
     v["KS_se"] = variable("KS_se", ks_rep.std(axis=0, ddof=1))
     ps = point["P_small"][0]
     v["P_small_data"] = variable("P_small_data", ps)

@@ -398,6 +398,8 @@ CONTACTS: tuple[Group, ...] = (
 
 # -- the comparison file ----------------------------------------------------------------------------------
 _BOOT = " (bootstrap percentile 2.5 %)", " (bootstrap percentile 97.5 %)", " (bootstrap standard error)"
+_BASIC = (" (basic bootstrap interval, lower end: 2 x - percentile 97.5 %)",
+          " (basic bootstrap interval, upper end: 2 x - percentile 2.5 %)")
 COMPARISON: tuple[Group, ...] = (
     Group("Comparison", "`edwards-full compare`: the data's P_f (f = F/<F> per packing over the subset) against "
           "each solution's; intervals by the bootstrap over packings (over contacts with one packing).", (
@@ -411,16 +413,16 @@ COMPARISON: tuple[Group, ...] = (
         Name("P_f_solution", ("solution", "f"), "P_f of each solution (renormalised on [0, 8])", required=True),
         Name("L1", ("solution",), "L1 distance of P_f, data against solution (with the data's mass beyond f = 8)",
              required=True),
-        Name("L1_lo", ("solution",), "L1" + _BOOT[0]),
-        Name("L1_hi", ("solution",), "L1" + _BOOT[1]),
+        Name("L1_lo", ("solution",), "L1" + _BASIC[0]),
+        Name("L1_hi", ("solution",), "L1" + _BASIC[1]),
         Name("L1_se", ("solution",), "L1" + _BOOT[2]),
         Name("L1_noise_floor", (), "mean L1 of a bootstrap replica against the data: the L1 sampling noise makes"),
         Name("L1_excess", ("solution",), "L1 - L1_noise_floor: what the law's shape adds to the noise",
              note="about 0 (within L1_se) for forces drawn from the solution's own law"),
         Name("KS", ("solution",), "Kolmogorov-Smirnov distance to the solution's CDF (scipy.stats.kstest)",
              required=True),
-        Name("KS_lo", ("solution",), "KS" + _BOOT[0]),
-        Name("KS_hi", ("solution",), "KS" + _BOOT[1]),
+        Name("KS_lo", ("solution",), "KS" + _BASIC[0]),
+        Name("KS_hi", ("solution",), "KS" + _BASIC[1]),
         Name("KS_se", ("solution",), "KS" + _BOOT[2]),
         Name("P_small_data", (), "data's P_f averaged over f < 0.1", required=True),
         Name("P_small_data_lo", (), "P_small_data" + _BOOT[0]),

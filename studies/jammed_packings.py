@@ -131,17 +131,226 @@ def solve_all(specs, grains: int, seed: int, outdir: Path | None, resolve: bool,
     return sols
 
 
+# -- the packings' own fabric and their checks ------------------------------------------------------------
+def packing_fabric(c) -> dict:
+    """Gaps between neighbouring contacts of z = 4 grains, and P(z), of one contact set."""
+    gaps = _gaps(c.grain_angles(4)).ravel()
+    pz = c.coordination_distribution(z_max=10)
+    hist, edges = np.histogram(gaps, bins=72, range=(0, np.pi), density=True)
+    return {"n_z4_grains": int(gaps.size // 4), "gap_min": float(gaps.min()),
+            "gap_q001": float(np.quantile(gaps, 0.001)),
+            "frac_gap_below_pi3": float((gaps < np.pi / 3).mean()),
+            "frac_gap_below_excl": float((gaps < EXCLUSION_BIDISPERSE).mean()),
+            "P_z": {int(z): float(pz[z]) for z in range(pz.size) if pz[z] > 0},
+            "gap_hist": hist.tolist(), "gap_edges": edges.tolist()}
+
+
+def packing_checks(c) -> dict:
+    """Z, pressure error, force balance, time, rattlers: mean and worst over the packings."""
+    m = c.meta
+    out = {"n_packings": c.n_packings, "n_contacts": c.n, "n_redrawn": int(c.attrs.get("n_redrawn", 0)),
+           "engine": str(c.attrs.get("engine", ""))}
+    for k in ("Z", "pressure_error", "force_balance", "packing_seconds", "rattler_fraction", "packing_fraction",
+              "n_minimisations"):
+        if k in m:
+            a = np.asarray(m[k], dtype=float)
+            out[k] = {"mean": float(a.mean()), "min": float(a.min()), "max": float(a.max()),
+                      "se": float(a.std(ddof=1) / math.sqrt(a.size)) if a.size > 1 else float("nan")}
+    return out
+
+
+# -- structure factor against fabric: how far the solutions' own P_f lie apart --------------------------
+def solution_distances(sols: dict[str, xr.Dataset]) -> dict[str, float]:
+    from edwards_full.compare import solution_law
+
+    laws = {k: solution_law(v, k).density for k, v in sols.items()}
+    l1 = (lambda a, b: float(np.abs(laws[a] - laws[b]).sum() * 0.04))
+    out = {}
+    for tag in ("q60", "i60", "i86"):
+        for m in ("msa-1", "msa-2"):
+            if f"full {tag}" in laws and f"{m} {tag}" in laws:
+                out[f"structure: full vs {m} on {tag}"] = l1(f"full {tag}", f"{m} {tag}")
+    for m in ("full", "msa-1", "msa-2"):
+        for a, b in (("q60", "i60"), ("i60", "i86"), ("q60", "i86")):
+            if f"{m} {a}" in laws and f"{m} {b}" in laws:
+                out[f"fabric: {m} {a} vs {b}"] = l1(f"{m} {a}", f"{m} {b}")
+    for m in ("msa-1", "msa-2"):
+        if f"{m} q60" in laws and f"{m} q60 paper" in laws:
+            out[f"protocol: {m} q60 exact vs paper"] = l1(f"{m} q60", f"{m} q60 paper")
+    return out
+
+
+# -- the table ---------------------------------------------------------------------------------------------
+def _iv(x, lo, hi, fmt="{:.4f}"):
+    return f"{fmt.format(x)} [{fmt.format(lo)}, {fmt.format(hi)}]"
+
+
+def table_markdown(cmp: dict) -> str:
+    """One block per (pressure, subset): a row per solution, then which is closer by each statistic."""
+    from edwards_full.compare import closest
+
+    out = []
+    for (p, sub), ds in cmp.items():
+        a = ds.attrs
+        out += [f"### p = {p}, subset {sub} ({a['n_contacts']:,d} contacts, {a['n_packings']} packings)", "",
+                f"data: P_f(f<0.1) = {_iv(float(ds.P_small_data), float(ds.P_small_data_lo), float(ds.P_small_data_hi), '{:.3f}')}"
+                f", tail rate [1.5, 4] = {_iv(float(ds.tail_rate_data[0]), float(ds.tail_rate_data_lo[0]), float(ds.tail_rate_data_hi[0]), '{:.3f}')}"
+                f", [1, 3] = {_iv(float(ds.tail_rate_data[1]), float(ds.tail_rate_data_lo[1]), float(ds.tail_rate_data_hi[1]), '{:.3f}')}"
+                f"; L1 noise floor {float(ds.L1_noise_floor):.4f}", "",
+                "| solution | L1 [95 %] | L1 - floor | KS [95 %] | P_f(f<0.1) (data - sol)/SE | tail [1.5,4] (data - sol)/SE |",
+                "|---|---|---|---|---|---|"]
+        se_p, se_t = float(ds.P_small_data_se), float(ds.tail_rate_data_se[0])
+        for k, lab in enumerate(ds.solution.values):
+            ps, ts = float(ds.P_small_solution[k]), float(ds.tail_rate_solution[k, 0])
+            out.append(f"| {lab} | {_iv(float(ds.L1[k]), float(ds.L1_lo[k]), float(ds.L1_hi[k]))} | "
+                       f"{float(ds.L1_excess[k]):+.4f} | {_iv(float(ds.KS[k]), float(ds.KS_lo[k]), float(ds.KS_hi[k]))} | "
+                       f"{ps:.3f} ({(float(ds.P_small_data) - ps) / se_p:+.1f}) | "
+                       f"{ts:.3f} ({(float(ds.tail_rate_data[0]) - ts) / se_t:+.1f}) |")
+        bits = []
+        for stat in ("L1", "KS", "P_small", "tail"):
+            best, margin = closest(ds, stat)
+            bits.append(f"{stat}: **{best}** by {margin:.1f} SE")
+        out += ["", "closest -- " + "; ".join(bits), ""]
+    return "\n".join(out)
+
+
+def figures(cmp: dict, fab: dict, outdir: Path, show=("full q60", "msa-2 q60", "full i60", "full i86",
+                                                       "msa-2 i86")) -> list[str]:
+    from edwards_full.compare import plot_comparison
+    from edwards_full.plots import new_figure, save_figure
+
+    paths = []
+    for (p, sub), ds in cmp.items():
+        keep = [k for k, lab in enumerate(ds.solution.values) if lab in show]
+        sel = ds.isel(solution=keep, solution2=keep)
+        paths += [str(x) for x in plot_comparison(sel, outdir / f"p{p}_{sub}")]
+    fig = new_figure()
+    ax = fig.add_subplot()
+    for p, f in fab.items():
+        e = np.asarray(f["gap_edges"])
+        ax.step(0.5 * (e[1:] + e[:-1]), f["gap_hist"], where="mid", label=f"p = {p}")
+    ax.axvline(np.pi / 3, color="k", ls="--", lw=0.8, label="pi/3 (the paper's exclusion)")
+    ax.axvline(EXCLUSION_BIDISPERSE, color="r", ls=":", lw=0.8, label="2 arcsin(0.5/1.2)")
+    ax.set_xlabel("angle between neighbouring contacts of a z = 4 grain (rad)")
+    ax.set_ylabel("density")
+    ax.legend(fontsize=7)
+    save_figure(fig, outdir / "gaps.png")
+    fig = new_figure()
+    ax = fig.add_subplot()
+    w = 0.8 / max(len(fab), 1)
+    for k, (p, f) in enumerate(fab.items()):
+        z = np.array(sorted(f["P_z"]))
+        ax.bar(z + (k - (len(fab) - 1) / 2) * w, [f["P_z"][int(q)] for q in z], width=w, label=f"p = {p}")
+    ax.set_xlabel("z (contacts of a non-rattler grain)")
+    ax.set_ylabel("P(z)")
+    ax.legend(fontsize=7)
+    save_figure(fig, outdir / "coordination.png")
+    return paths + [str(outdir / "gaps.png"), str(outdir / "coordination.png")]
+
+
+def run_comparisons(packings: dict, sols: dict, n_boot: int, seed: int, log=print) -> dict:
+    from edwards_full.compare import compare
+
+    cmp = {}
+    for p, c in packings.items():
+        for sub in SUBSETS:
+            t0 = time.perf_counter()
+            cmp[(p, sub)] = compare(c, sols, subset=sub, n_boot=n_boot, seed=seed)
+            log(f"[compare] p = {p}, {sub}: {time.perf_counter() - t0:.1f} s")
+    return cmp
+
+
+def write_comparisons(cmp: dict, path: Path) -> None:
+    from edwards_full.io import write
+
+    pressures = sorted({p for p, _ in cmp}, key=float)
+    blocks = [xr.concat([cmp[(p, s)] for s in SUBSETS], dim=xr.DataArray(list(SUBSETS), dims="subset"),
+                        combine_attrs="drop_conflicts") for p in pressures]
+    ds = xr.concat(blocks, dim=xr.DataArray([float(p) for p in pressures], dims="pressure"),
+                   combine_attrs="drop_conflicts")
+    for name in ("solution", "solution2", "tail_window", "subset"):
+        if name in ds.coords:
+            ds = ds.assign_coords({name: ds[name].values.astype(str)})
+    write(ds, path, encoding={v: {"zlib": True, "complevel": 5} for v in ds.data_vars})
+
+
+def quick_packings(outdir: Path, n: int = 256, m: int = 4, pressure: float = 1e-3, seed: int = 0):
+    from edwards_full.cli import main as cli
+
+    path = outdir / "quick_packings.nc"
+    if cli(["packings", "--grains", str(n), "--packings", str(m), "--pressure", f"{pressure:g}", "--seed",
+            str(seed), "--out", str(path), "--quiet"]) != 0:
+        raise RuntimeError("the quick packings failed")
+    return path
+
+
 def main(argv=None) -> int:
+    from edwards_full.contacts import read as read_contacts
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=250_000)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--boot", type=int, default=1000)
+    ap.add_argument("--packings", default=str(ROOT / "data" / "packings"))
     ap.add_argument("--solutions", default=str(ROOT / "data" / "jammed_solutions"))
-    ap.add_argument("--resolve", action="store_true")
+    ap.add_argument("--out-dir", default=str(ROOT / "data"))
+    ap.add_argument("--resolve", action="store_true", help="solve again even where a solution file exists")
     ap.add_argument("--solve-only", action="store_true")
+    ap.add_argument("--quick", action="store_true", help="4 packings of 256 grains at p = 1e-3, small solves")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    solve_all(solution_specs(), args.grains, args.seed, Path(args.solutions), args.resolve)
-    print(f"solved in {time.perf_counter() - t0:.0f} s")
+    out = Path(args.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    specs = solution_specs()
+    if args.quick:
+        packings = {"1e-3": read_contacts(quick_packings(out))}
+        keep = ("full q60", "msa-1 q60", "msa-2 q60 paper", "full i86", "msa-1 i86")
+        specs = {k: v for k, v in specs.items() if k in keep}
+        sols = solve_all(specs, 4000, args.seed, None, True, max_iter=12)
+        n_boot, name = 200, "jammed_packings_quick"
+    else:
+        sols = solve_all(specs, args.grains, args.seed, Path(args.solutions), args.resolve)
+        if args.solve_only:
+            print(f"solved in {time.perf_counter() - t0:.0f} s")
+            return 0
+        packings = {p: read_contacts(Path(args.packings) / f"p{p}.nc") for p in PRESSURES
+                    if (Path(args.packings) / f"p{p}.nc").exists()}
+        n_boot, name = args.boot, "jammed_packings"
+    fab = {p: packing_fabric(c) for p, c in packings.items()}
+    checks = {p: packing_checks(c) for p, c in packings.items()}
+    dist = solution_distances(sols)
+    cmp = run_comparisons(packings, sols, n_boot, args.seed)
+    write_comparisons(cmp, out / f"{name}.nc")
+    figs = figures(cmp, fab, out / f"figures_{name}")
+    summary = {"checks": checks, "fabric": {p: {k: v for k, v in f.items() if not k.startswith("gap_h") and
+                                                k != "gap_edges"} for p, f in fab.items()},
+               "solution_distances": dist, "figures": figs, "seconds": time.perf_counter() - t0,
+               "n_boot": n_boot, "solutions": {k: {"method": v.attrs["method"], "scene": v.attrs["scene"],
+                                                   "n_grains": int(v.attrs["n_grains"]),
+                                                   "converged": int(v.attrs["converged"])} for k, v in sols.items()}}
+    (out / f"{name}.json").write_text(json.dumps(summary, indent=1))
+    text = [f"# {name}: LAMMPS packings against the theory", "",
+            f"`python -m studies.jammed_packings{' --quick' if args.quick else ''}` ({summary['seconds']:.0f} s)", "",
+            "## The packings", "", "| p | packings | redrawn | Z mean [min, max] | pressure error mean / worst | "
+            "net force / mean force, mean / worst | rattlers | s a packing (mean, max) |", "|---|---|---|---|---|---|---|---|"]
+    for p, ch in checks.items():
+        text.append(f"| {p} | {ch['n_packings']} | {ch['n_redrawn']} | {ch['Z']['mean']:.3f} [{ch['Z']['min']:.3f}, "
+                    f"{ch['Z']['max']:.3f}] | {ch['pressure_error']['mean']:.1e} / {ch['pressure_error']['max']:.1e} | "
+                    f"{ch['force_balance']['mean']:.1e} / {ch['force_balance']['max']:.1e} | "
+                    f"{ch['rattler_fraction']['mean']:.3f} | {ch['packing_seconds']['mean']:.1f}, "
+                    f"{ch['packing_seconds']['max']:.1f} |")
+    text += ["", "## Their fabric", "", "| p | z = 4 grains | min gap | fraction of gaps < pi/3 | < 0.8597 | P(z) |",
+             "|---|---|---|---|---|---|"]
+    for p, f in fab.items():
+        pz = ", ".join(f"{z}: {v:.3f}" for z, v in f["P_z"].items())
+        text.append(f"| {p} | {f['n_z4_grains']} | {f['gap_min']:.4f} | {f['frac_gap_below_pi3']:.3f} | "
+                    f"{f['frac_gap_below_excl']:.4f} | {pz} |")
+    text += ["", "## Structure factor or fabric: L1 between the solutions' own P_f", ""]
+    text += [f"- {k}: {v:.4f}" for k, v in dist.items()]
+    text += ["", "## Against the theory (bootstrap over packings, 95 % intervals; (data - sol)/SE in brackets)", "",
+             table_markdown(cmp), "", "Figures: " + ", ".join(f"`{Path(x).relative_to(ROOT) if Path(x).is_relative_to(ROOT) else x}`" for x in figs)]
+    (out / f"{name}.md").write_text("\n".join(text) + "\n")
+    print("\n".join(text))
     return 0
 
 
