@@ -281,6 +281,7 @@ thermo_style custom step pe fnorm fmax
         self.lmp.create_atoms(self.n, list(range(1, self.n + 1)), types.tolist(), pos.ravel().tolist())
         self.steps = 0
         self.minimisations = 0
+        self.last_excess = 1e-3  # (phi - phi_J) / phi of the last secant: 1 / (d ln p / d ln phi)
 
     def positions(self) -> np.ndarray:
         x = self.lmp.numpy.extract_atom("x")[: self.n, :2]
@@ -342,6 +343,10 @@ def _secant_pressure(eng: _Engine, proto: PackingProtocol, target: float, aspect
         stress = m[5]
         p = 0.5 * (stress[0] + stress[1])
         phi = float(np.pi / 4 * (eng.d ** 2).sum() / (eng.box[0] * eng.box[1]))
+        if len(pts) >= 1 and p > 0:
+            q0, y0 = pts[-1]
+            if q0 != phi and y0 != p:
+                eng.last_excess = max(abs((math.log(phi) - math.log(q0)) / (math.log(p) - math.log(y0))), 1e-6)
         if abs(p / target - 1) < 0.3 * proto.pressure_tol and fb <= proto.force_tol:
             return m, fb
         if eng.steps >= proto.max_steps:
@@ -396,8 +401,9 @@ def make_packing(proto: PackingProtocol, seed: int) -> Packing:
     try:
         sxx_t, syy_t = proto.targets
         m, fb = _secant_pressure(eng, proto, proto.pressure)
+        best_ratio = m[5][0] / m[5][1] if m[5][1] > 0 else float("nan")
         if r != 1.0:
-            m, fb = _aspect_ramp(eng, proto, m, fb)
+            m, fb, best_ratio = _aspect_ramp(eng, proto, m, fb)
         x, i, j, f, nvec, stress = m
         rat = remove_rattlers(n, i, j)
         keep = ~(rat[i] | rat[j])
@@ -410,47 +416,68 @@ def make_packing(proto: PackingProtocol, seed: int) -> Packing:
         eng.close()
     err = max(abs(pk.stress[0] / sxx_t - 1), abs(pk.stress[1] / syy_t - 1)) if r != 1.0 \
         else abs(pk.pressure / proto.pressure - 1)
-    pk.checks = {"pressure_error": float(err), "force_balance": pk.force_balance, "Z": pk.Z}
+    pk.checks = {"pressure_error": float(err), "force_balance": pk.force_balance, "Z": pk.Z,
+                 "best_ratio": float(best_ratio)}
     if f.size == 0:
         pk.why = "no contacts left after rattler removal (unjammed)"
     elif pk.force_balance > proto.force_tol:
         pk.why = f"net force {pk.force_balance:.2e} of the mean contact force > {proto.force_tol:g}"
     elif err > proto.pressure_tol:
         pk.why = f"stress {err:.2%} off its target > {proto.pressure_tol:.0%}"
+        if r != 1.0:
+            pk.why += f" (largest sigma_xx/sigma_yy reached {best_ratio:.3f})"
     else:
         pk.ok = True
     return pk
 
 
-def _aspect_ramp(eng: _Engine, proto: PackingProtocol, m, fb, max_steps: int = 60):
-    """Pure-shear ramp of the box aspect to sigma_xx / sigma_yy = R (secant on ln ratio against
-    ln(L_x / L_y), capped at 0.01 per step), the pressure secant at every aspect."""
+def _aspect_ramp(eng: _Engine, proto: PackingProtocol, m, fb, max_steps: int = 150):
+    """Reach sigma_xx / sigma_yy = R and the pressure together: a 2 x 2 Broyden iteration on
+    u = (ln area, ln(L_x / L_y)) against r = (ln p / p_t, ln(sigma_xx / sigma_yy) / R), one minimisation a
+    step, steps capped (0.01 in the aspect: a quasi-static pure-shear ramp).
+
+    The start Jacobian: d ln p / d ln area from the isotropic secant's last slope, and a shear response
+    of -10 (the ratio's rise per unit of aspect; Broyden corrects both).  Returns _measure's tuple, the
+    force balance and the largest ratio reached (a frictionless packing yields: beyond sigma_xx / sigma_yy
+    about 1.2-1.25 it flows instead of holding the ratio)."""
     target = math.log(proto.stress_ratio)
-    pts = []
+    sxx_t, syy_t = proto.targets
+    J = np.array([[-1.0 / max(eng.last_excess, 1e-6), 0.0], [0.0, -10.0]])
+    u_prev = r_prev = None
+    best = 0.0
     for _ in range(max_steps):
         stress = m[5]
-        if stress[0] <= 0 or stress[1] <= 0:
-            return m, fb
-        g = math.log(stress[0] / stress[1]) - target
-        a = math.log(eng.box[0] / eng.box[1])
-        sxx_t, syy_t = proto.targets
+        if stress[0] <= 0 or stress[1] <= 0:  # unjammed: compress back isotropically
+            eng.rescale(0.999, 0.999)
+            m, fb = _relax(eng, proto, proto.pressure)
+            u_prev = r_prev = None
+            continue
+        if abs(0.5 * (stress[0] + stress[1]) / proto.pressure - 1) < 0.05:  # at the pressure (not a transient)
+            best = max(best, stress[0] / stress[1])
         if max(abs(stress[0] / sxx_t - 1), abs(stress[1] / syy_t - 1)) < 0.5 * proto.pressure_tol \
                 and fb <= proto.force_tol:
-            return m, fb
+            break
         if eng.steps >= proto.max_steps:
-            return m, fb
-        pts.append((a, g))
-        if len(pts) >= 2 and pts[-1][0] != pts[-2][0] and (pts[-1][1] - pts[-2][1]) != 0:
-            (a1, g1), (a2, g2) = pts[-2], pts[-1]
-            slope = (g2 - g1) / (a2 - a1)
-            step = -g2 / slope if slope < 0 else -0.01 * np.sign(g2)
-        else:
-            step = -0.01 * np.sign(g) if g != 0 else 0.0
-        step = float(np.clip(step, -0.01, 0.01))
-        s = math.exp(step / 2)
-        eng.rescale(s, 1 / s)  # area kept: a pure shear
-        m, fb = _secant_pressure(eng, proto, proto.pressure)
-    return m, fb
+            break
+        u = np.array([math.log(eng.box[0] * eng.box[1]), math.log(eng.box[0] / eng.box[1])])
+        r = np.array([math.log(0.5 * (stress[0] + stress[1]) / proto.pressure),
+                      math.log(stress[0] / stress[1]) - target])
+        if u_prev is not None:
+            du, dr = u - u_prev, r - r_prev
+            if du @ du > 0:
+                J = J + np.outer(dr - J @ du, du) / (du @ du)
+            if J[0, 0] >= 0 or J[1, 1] >= 0:  # a plastic event broke the local response: restart it
+                J = np.array([[-1.0 / max(eng.last_excess, 1e-6), 0.0], [0.0, -10.0]])
+        try:
+            step = -np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            step = -r / np.diag(J)
+        step[0] = float(np.clip(step[0], -0.01, 0.01))
+        step[1] = float(np.clip(step[1], -0.01, 0.01))
+        u_prev, r_prev = u, r
+        eng.rescale(math.exp(0.5 * (step[0] + step[1])), math.exp(0.5 * (step[0] - step[1])))
+        m, fb = _relax(eng, proto, proto.pressure)
+    return m, fb, best
 
 
 def make_packings(proto: PackingProtocol, n_packings: int, seed: int, max_redraws: int | None = None,
