@@ -304,10 +304,10 @@ def main(argv=None) -> int:
     specs = solution_specs()
     if args.quick:
         packings = {"1e-3": read_contacts(quick_packings(out))}
-        keep = ("full q60", "msa-1 q60", "msa-2 q60 paper", "full i86", "msa-1 i86")
+        keep = ("full q60", "msa-2 q60", "full i86")
         specs = {k: v for k, v in specs.items() if k in keep}
-        sols = solve_all(specs, 4000, args.seed, None, True, max_iter=12)
-        n_boot, name = 200, "jammed_packings_quick"
+        sols = solve_all(specs, 3000, args.seed, None, True, max_iter=10)
+        n_boot, name = 100, "jammed_packings_quick"
     else:
         sols = solve_all(specs, args.grains, args.seed, Path(args.solutions), args.resolve)
         if args.solve_only:

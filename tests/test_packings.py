@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import xarray as xr
 
 from edwards_full.errors import PackingError
 
@@ -71,3 +72,23 @@ def test_bad_protocol_is_one_line(capsys, tmp_path):
     code = main(["packings", "--grains", "63", "--pressure", "1e-3", "--out", str(tmp_path / "x.nc")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "even" in err[0] and not (tmp_path / "x.nc").exists()
+
+
+def test_the_study_quick_runs_and_reports(tmp_path):
+    """python -m studies.jammed_packings --quick: 4 packings of 256 grains at p = 1e-3 against three small
+    solutions; the table, the packings' fabric and checks, the figures."""
+    import json
+
+    from studies.jammed_packings import main
+
+    assert main(["--quick", "--out-dir", str(tmp_path)]) == 0
+    text = (tmp_path / "jammed_packings_quick.md").read_text()
+    assert "closest -- L1:" in text and "| full i86 |" in text
+    summary = json.loads((tmp_path / "jammed_packings_quick.json").read_text())
+    ch = summary["checks"]["1e-3"]
+    assert ch["n_packings"] == 4 and ch["force_balance"]["max"] < 1e-6 and ch["pressure_error"]["max"] < 0.01
+    fab = summary["fabric"]["1e-3"]
+    assert 0.8 < fab["gap_min"] < 1.05  # bidisperse disks: below pi/3, near 2 arcsin(0.5/1.2)
+    assert (tmp_path / "figures_jammed_packings_quick" / "gaps.png").exists()
+    ds = xr.open_dataset(tmp_path / "jammed_packings_quick.nc")
+    assert ds.L1.dims == ("pressure", "subset", "solution")
