@@ -284,6 +284,91 @@ def quick_packings(outdir: Path, n: int = 256, m: int = 4, pressure: float = 1e-
     return path
 
 
+# -- anisotropic packings ---------------------------------------------------------------------------------
+def _direction_law(F, theta, w, part: str) -> np.ndarray:
+    """Histogram density on the solutions' grid of f (200 bins on [0, 8]) of |F|, |F_x| or |F_y| over its
+    weighted mean."""
+    x = {"f": F, "fx": np.abs(F * np.cos(theta)), "fy": np.abs(F * np.sin(theta))}[part]
+    x = x / (np.sum(w * x) / np.sum(w))
+    h, _ = np.histogram(x, bins=200, range=(0, 8), weights=w)
+    return h / (h.sum() * 0.04)
+
+
+def _law_dataset(p: np.ndarray, label: str) -> xr.Dataset:
+    f = np.linspace(0.02, 7.98, 200)
+    return xr.Dataset({"P_f": ("f", p)}, coords={"f": f}, attrs={"method": label, "scene": ""})
+
+
+def anisotropic(path: Path, grains: int, seed: int, n_boot: int, log=print) -> tuple[dict, list[str], dict]:
+    """The anisotropic packings against that fabric's scene: epsilon fitted by moments, the scene solved at
+    the packings' load ratio (full and msa-1) and without a multiplier (full, stress_control = rescale: the
+    ratio the fabric alone gives); P(f_x), P(f_y) and P_f compared."""
+    from edwards_full.compare import closest, compare
+    from edwards_full.contacts import Contacts, read as read_contacts
+
+    c = read_contacts(path)
+    eps, phi = c.angle_moments()
+    fx, fy = np.abs(c.force * np.cos(c.theta)), np.abs(c.force * np.sin(c.theta))
+    load_ratio = float(fx.sum() / fy.sum())
+    sig = c.meta["stress_xx"] / c.meta["stress_yy"]
+    fabric = Fabric(kind="anisotropic", epsilon=round(eps, 4), phi=0.0, exclusion=math.pi / 3)
+    target = Scene(fabric=fabric, stress=Stress(load_ratio / (1 + load_ratio), 1 / (1 + load_ratio)))
+    runs = {"full (ratio imposed)": (target, dict(method="full")),
+            "msa-1 (ratio imposed)": (target, dict(method="msa-1")),
+            "full (fabric alone)": (Scene(fabric=fabric), dict(method="full", stress_control="rescale"))}
+    laws, info = {part: {} for part in ("f", "fx", "fy")}, {}
+    for label, (scene, kw) in runs.items():
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                sol = solve(scene, SolverConfig(n_grains=grains, **kw), seed)
+            except Exception as err:  # a method that cannot solve this scene is a result, not a crash
+                info[label] = {"error": f"{type(err).__name__}: {err}"}
+                log(f"[aniso] {label}: {err}")
+                continue
+        F, th, w = sol.sample.contacts()
+        for part in laws:
+            laws[part][label] = _law_dataset(_direction_law(F, th, w, part), label)
+        info[label] = {"status": sol.result.message, "load_ratio": sol.sample.load_ratio(),
+                       "seconds": time.perf_counter() - t0, "converged": bool(sol.converged)}
+        log(f"[aniso] {label}: {sol.result.message}, <w_x>/<w_y> = {sol.sample.load_ratio():.4f} "
+            f"({time.perf_counter() - t0:.0f} s)")
+    cmp = {}
+    for part, sols in laws.items():
+        if not sols:
+            continue
+        force = {"f": c.force, "fx": fx, "fy": fy}[part]
+        data = Contacts(force, c.theta, c.i, c.j, c.packing, source=str(path))
+        cmp[part] = compare(data, sols, n_boot=n_boot, seed=seed)
+    summary = {"file": str(path), "n_packings": c.n_packings, "stress_ratio_target": float(c.attrs.get("stress_ratio", 0)),
+               "sigma_ratio_mean": float(sig.mean()), "sigma_ratio_min": float(sig.min()),
+               "sigma_ratio_max": float(sig.max()), "load_ratio_data": load_ratio, "epsilon": eps, "phi": phi,
+               "runs": info, "n_grains": grains}
+    lines = ["## Anisotropic packings", "",
+             f"{c.n_packings} packings of {int(c.meta['n_grains'][0])} grains at sigma_xx/sigma_yy = "
+             f"{sig.mean():.3f} [{sig.min():.3f}, {sig.max():.3f}] (target {summary['stress_ratio_target']:g}); "
+             f"sum |F_x| / sum |F_y| = {load_ratio:.4f}; contact angles fitted to 1 + eps cos 2(theta - phi): "
+             f"eps = {eps:.4f}, phi = {phi:.3f} rad.  Scene: anisotropic quartered fabric at pi/3 with that eps "
+             f"(phi = 0), {grains:,d} grains.", ""]
+    for label, r in info.items():
+        lines.append(f"- {label}: " + (r["error"] if "error" in r else
+                                       f"{r['status']}; <w_x>/<w_y> = {r['load_ratio']:.4f} ({r['seconds']:.0f} s)"))
+    for part, ds in cmp.items():
+        lines += ["", f"P({part}) (data P_f(<0.1) = {float(ds.P_small_data):.3f} [{float(ds.P_small_data_lo):.3f}, "
+                  f"{float(ds.P_small_data_hi):.3f}], tail [1.5, 4] = {float(ds.tail_rate_data[0]):.3f} "
+                  f"[{float(ds.tail_rate_data_lo[0]):.3f}, {float(ds.tail_rate_data_hi[0]):.3f}]):", "",
+                  "| solution | L1 [95 %] | L1 - floor | KS [95 %] | P(<0.1) | tail |", "|---|---|---|---|---|---|"]
+        for k, lab in enumerate(ds.solution.values):
+            lines.append(f"| {lab} | {_iv(float(ds.L1[k]), float(ds.L1_lo[k]), float(ds.L1_hi[k]))} | "
+                         f"{float(ds.L1_excess[k]):+.4f} | {_iv(float(ds.KS[k]), float(ds.KS_lo[k]), float(ds.KS_hi[k]))} | "
+                         f"{float(ds.P_small_solution[k]):.3f} | {float(ds.tail_rate_solution[k, 0]):.3f} |")
+        if ds.sizes["solution"] > 1:
+            best, margin = closest(ds, "L1")
+            lines.append(f"\nclosest by L1: **{best}** by {margin:.1f} SE")
+    return summary, lines, cmp
+
+
 def main(argv=None) -> int:
     from edwards_full.contacts import read as read_contacts
 
@@ -297,6 +382,9 @@ def main(argv=None) -> int:
     ap.add_argument("--resolve", action="store_true", help="solve again even where a solution file exists")
     ap.add_argument("--solve-only", action="store_true")
     ap.add_argument("--quick", action="store_true", help="4 packings of 256 grains at p = 1e-3, small solves")
+    ap.add_argument("--aniso", default=None, help="anisotropic packings (default: data/packings/aniso_*.nc, the first)")
+    ap.add_argument("--aniso-grains", type=int, default=100_000)
+    ap.add_argument("--aniso-only", action="store_true")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     out = Path(args.out_dir)
@@ -316,6 +404,18 @@ def main(argv=None) -> int:
         packings = {p: read_contacts(Path(args.packings) / f"p{p}.nc") for p in PRESSURES
                     if (Path(args.packings) / f"p{p}.nc").exists()}
         n_boot, name = args.boot, "jammed_packings"
+        aniso = Path(args.aniso) if args.aniso else next(iter(sorted(Path(args.packings).glob("aniso_*.nc"))), None)
+        if aniso is not None:
+            a_sum, a_lines, a_cmp = anisotropic(aniso, args.aniso_grains, args.seed, n_boot)
+            (out / "jammed_anisotropic.json").write_text(json.dumps(a_sum, indent=1))
+            (out / "jammed_anisotropic.md").write_text("\n".join(a_lines) + "\n")
+            for part, ds in a_cmp.items():
+                from edwards_full.compare import plot_comparison
+
+                plot_comparison(ds, out / f"figures_{name}" / f"aniso_{part}")
+            print("\n".join(a_lines))
+        if args.aniso_only:
+            return 0
     fab = {p: packing_fabric(c) for p, c in packings.items()}
     checks = {p: packing_checks(c) for p, c in packings.items()}
     dist = solution_distances(sols)
