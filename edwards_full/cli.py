@@ -463,14 +463,20 @@ def _cmd_packings(args) -> int:
                              f"{pk.n_minimisations} minimisations, {pk.seconds:.1f} s: {tag}\n")
             sys.stderr.flush()
 
+    history = ("edwards-full packings --grains {} --packings {} --pressure {:g} --stress-ratio {:g} "
+               "--seed {}".format(args.grains, args.packings, args.pressure, args.stress_ratio, args.seed))
+
+    def keep(part):  # every packing kept is on disk at once (partial = 1 until the last)
+        part.attrs["history"] = history
+        part.to_netcdf(out)
+
     try:
-        contacts = make_packings(proto, args.packings, args.seed, max_redraws=args.max_redraws, progress=show)
+        contacts = make_packings(proto, args.packings, args.seed, max_redraws=args.max_redraws, progress=show,
+                                 on_kept=keep)
     except PackingError as err:
         sys.stderr.write(f"edwards-full: {err}\n")
         return 3
-    contacts.attrs["history"] = ("edwards-full packings --grains {} --packings {} --pressure {:g} --stress-ratio {:g} "
-                                 "--seed {}".format(args.grains, args.packings, args.pressure, args.stress_ratio,
-                                                    args.seed))
+    contacts.attrs["history"] = history
     contacts.to_netcdf(out)
     if not args.quiet:
         m = contacts.meta

@@ -481,10 +481,13 @@ def _aspect_ramp(eng: _Engine, proto: PackingProtocol, m, fb, max_steps: int = 1
 
 
 def make_packings(proto: PackingProtocol, n_packings: int, seed: int, max_redraws: int | None = None,
-                  progress: Callable[[int, Packing], None] | None = None) -> Contacts:
+                  progress: Callable[[int, Packing], None] | None = None,
+                  on_kept: Callable[[Contacts], None] | None = None) -> Contacts:
     """``n_packings`` checked packings; a failed one is redrawn with the next seed (and counted).
 
     Seeds are ``seed, seed + 1, ...`` in order; packing k of the output is the k-th that passed.
+    ``on_kept(contacts)`` is called with the packings so far after each one kept (``attrs["partial"]`` 1
+    until the last): the command line writes the file there, so an interrupted run keeps its packings.
 
     Raises
     ------
@@ -502,6 +505,10 @@ def make_packings(proto: PackingProtocol, n_packings: int, seed: int, max_redraw
             progress(s, pk)
         if pk.ok:
             kept.append(pk)
+            if on_kept is not None and len(kept) < n_packings:
+                part = _to_contacts(kept, proto, seed, redrawn, reasons)
+                part.attrs["partial"] = 1
+                on_kept(part)
         else:
             redrawn.append(s)
             reasons.append(pk.why)
@@ -550,7 +557,7 @@ def _to_contacts(kept: list[Packing], proto: PackingProtocol, seed: int, redrawn
              "stress_ratio": proto.stress_ratio, "diameter_ratio": DIAMETERS[1] / DIAMETERS[0],
              "spring_constant": SPRING, "minimiser": "cg (quadratic line search), fire fallback",
              "seed": seed, "n_redrawn": len(redrawn), "redrawn_seeds": ",".join(map(str, redrawn)) or "none",
-             "force_tolerance": proto.force_tol, "pressure_tolerance": proto.pressure_tol}
+             "force_tolerance": proto.force_tol, "pressure_tolerance": proto.pressure_tol, "partial": 0}
     if reasons:
         attrs["protocol"] += "; redrawn because: " + "; ".join(sorted(set(r.split(" > ")[0].split(" of ")[0]
                                                                            for r in reasons)))

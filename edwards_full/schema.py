@@ -393,6 +393,7 @@ CONTACTS: tuple[Group, ...] = (
         Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
              "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
              "the protocol's parameters (packings)"),
+        Attr("partial", "1 while `packings` runs (the file is rewritten after every packing kept), 0 when done"),
     )),
 )
 

@@ -31,7 +31,7 @@ def small(tmp_path_factory):
 
 def test_small_packing_passes_its_checks_and_reads_back(small):
     c = read(small)
-    assert c.n_packings == 2 and c.attrs["engine"].startswith("LAMMPS")
+    assert c.n_packings == 2 and c.attrs["engine"].startswith("LAMMPS") and c.attrs["partial"] == 0
     m = c.meta
     assert np.all(m["force_balance"] < 1e-6) and np.all(m["pressure_error"] < 0.01)
     assert np.all(np.abs(m["pressure"] / 1e-3 - 1) < 0.01)
