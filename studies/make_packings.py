@@ -20,14 +20,17 @@ ROOT = Path(__file__).resolve().parents[1]
 SETS = {"1e-3": 10000, "1e-4": 20000, "1e-5": 30000}
 
 
-def merge(out: Path, parts: list[Path]) -> Path:
-    """One contact file from several (packings renumbered in order; per-packing fields kept)."""
+def merge(out: Path, parts: list[Path], partial_ok: bool = False) -> Path:
+    """One contact file from several (packings renumbered in order; per-packing fields kept).
+
+    ``partial_ok``: take the packings of a run that was stopped (each was checked before it was written;
+    the run only made fewer than it was asked for), saying so in the history."""
     from edwards_full.compare import merge_contacts
     from edwards_full.contacts import read
 
     sets = [read(p) for p in parts]
     for c in sets:
-        if int(c.attrs.get("partial", 0)):
+        if int(c.attrs.get("partial", 0)) and not partial_ok:
             raise SystemExit(f"{c.source} is partial (its run did not finish): refusing to merge it silently")
     keys = ("n_grains_per_packing", "pressure_target", "stress_ratio")
     for k in keys:
@@ -42,7 +45,9 @@ def merge(out: Path, parts: list[Path]) -> Path:
                                         if str(c.attrs["redrawn_seeds"]) != "none") or "none"
     m.attrs["seed"] = ",".join(str(c.attrs["seed"]) for c in sets)
     m.attrs["history"] = "; ".join(str(c.attrs.get("history", "")) for c in sets) + \
-        f"; merged by python -m studies.make_packings --merge"
+        "; merged by python -m studies.make_packings --merge" + \
+        ("".join(f" ({c.source}: stopped after {c.n_packings} packings)" for c in sets
+                 if int(c.attrs.get("partial", 0))))
     m.attrs["partial"] = 0
     return m.to_netcdf(out)
 
@@ -52,12 +57,13 @@ def main(argv=None) -> int:
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--merge", nargs="+", default=None, metavar="FILE", help="OUT.nc PART.nc [PART.nc ...]")
+    ap.add_argument("--partial-ok", action="store_true", help="merge the packings of stopped runs too")
     ap.add_argument("--grains", type=int, default=1000)
     ap.add_argument("--packings", type=int, default=40)
     ap.add_argument("--out-dir", default=str(ROOT / "data" / "packings"))
     args = ap.parse_args(argv)
     if args.merge:
-        print(merge(Path(args.merge[0]), [Path(p) for p in args.merge[1:]]))
+        print(merge(Path(args.merge[0]), [Path(p) for p in args.merge[1:]], args.partial_ok))
         return 0
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
