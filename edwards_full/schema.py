@@ -528,9 +528,123 @@ SWEEP: tuple[Group, ...] = (
     )),
 )
 
+# -- the contact file -------------------------------------------------------------------------------------
+_PER_PACKING = " of each packing"
+# a packing's units are the engine's: not UDUNITS units, so "1" with a comment saying which (as IN_FORCE)
+_IN_KD = {"units": "1", "attrs": {"comment": "a force, in units of the spring constant times the small diameter"}}
+_IN_K = {"units": "1", "attrs": {"comment": "a 2D stress (force per length), in units of the spring constant"}}
+_IN_D = {"units": "1", "attrs": {"comment": "a length, in units of the small diameter"}}
+CONTACTS: tuple[Group, ...] = (
+    Group("Contacts", "One entry per contact of every packing (rattlers removed by `edwards-full packings`).", (
+        Name("force", ("contact",), "contact force magnitude", required=True,
+             attrs={"comment": "a force: for packings in units of the spring constant times the small diameter, "
+                               "for other data in the data's own units"}, note="float32"),
+        Name("theta", ("contact",), "contact angle: direction from grain_i to grain_j", "radian",
+             note="[0, 2 pi); NaN where unknown"),
+        Name("grain_i", ("contact",), "id of the first grain (-1 where unknown)", note="unique within a packing"),
+        Name("grain_j", ("contact",), "id of the second grain (-1 where unknown)"),
+        Name("packing_index", ("contact",), "packing id of the contact", note="a value of the coordinate packing"),
+    )),
+    Group("Packings", "One value per packing (written by `edwards-full packings`; a contact file from elsewhere "
+          "may lack them).  Every packing was checked before it was kept.", (
+        _coord("packing", "packing id", grid="0, 1, ... (int32)"),
+        Name("pressure", ("packing",), "pressure (sigma_xx + sigma_yy)/2" + _PER_PACKING,
+             **_IN_K, note="2D: force per length, contacts only"),
+        Name("pressure_target", ("packing",), "target pressure" + _PER_PACKING, **_IN_K),
+        Name("pressure_error", ("packing",), "largest relative error of the principal stresses against "
+             "their targets" + _PER_PACKING, note="kept below 0.01"),
+        Name("stress_xx", ("packing",), "stress sigma_xx" + _PER_PACKING, **_IN_K),
+        Name("stress_yy", ("packing",), "stress sigma_yy" + _PER_PACKING, **_IN_K),
+        Name("stress_xy", ("packing",), "stress sigma_xy" + _PER_PACKING, **_IN_K),
+        Name("Z", ("packing",), "mean contact number of the non-rattler grains" + _PER_PACKING),
+        Name("packing_fraction", ("packing",), "area fraction of all grains" + _PER_PACKING),
+        Name("rattler_fraction", ("packing",), "fraction of grains removed as rattlers (fewer than 3 contacts, "
+             "recursively)" + _PER_PACKING),
+        Name("n_grains", ("packing",), "grains in the box" + _PER_PACKING),
+        Name("n_contacts", ("packing",), "contacts between non-rattler grains" + _PER_PACKING),
+        Name("force_balance", ("packing",), "largest net force on a non-rattler grain over the mean contact "
+             "force" + _PER_PACKING, note="kept below 1e-6"),
+        Name("seed", ("packing",), "seed of the random start" + _PER_PACKING),
+        Name("box_x", ("packing",), "box length along x" + _PER_PACKING, **_IN_D),
+        Name("box_y", ("packing",), "box length along y" + _PER_PACKING, **_IN_D),
+        Name("n_minimisations", ("packing",), "energy minimisations the packing took" + _PER_PACKING),
+        Name("packing_seconds", ("packing",), "seconds to make the packing" + _PER_PACKING, "s"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full contact forces"),
+        Attr("source", "edwards_full VERSION"), Attr("edwards_full_contacts", "1", required=True),
+        Attr("n_contacts", "contacts in the file"), Attr("n_packings", "packings in the file"),
+        Attr("engine", "the engine and its version (e.g. LAMMPS 20250722)"),
+        Attr("protocol", "how the packings were made, in words"),
+        Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
+             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
+             "the protocol's parameters (packings)"),
+        Attr("partial", "1 while `packings` runs (the file is rewritten after every packing kept), 0 when done"),
+    )),
+)
+
+# -- the comparison file ----------------------------------------------------------------------------------
+_BOOT = " (bootstrap percentile 2.5 %)", " (bootstrap percentile 97.5 %)", " (bootstrap standard error)"
+_BASIC = (" (basic bootstrap interval, lower end: 2 x - percentile 97.5 %)",
+          " (basic bootstrap interval, upper end: 2 x - percentile 2.5 %)")
+COMPARISON: tuple[Group, ...] = (
+    Group("Comparison", "`edwards-full compare`: the data's P_f (f = F/<F> per packing over the subset) against "
+          "each solution's; intervals by the bootstrap over packings (over contacts with one packing).", (
+        _coord("solution", "label of the solution (its method, or the label given)", grid="one per --solution"),
+        _coord("solution2", "label of the solution (second index of the z_* matrices)"),
+        _coord("tail_window", "window of f of the tail fit", grid="1.5-4, 1-3"),
+        _coord("theta_bin", "contact angle (bin centres)", "radian", grid="centres of 36 bins on [0, 2 pi]"),
+        Name("P_f_data", ("f",), "histogram density of the data's f on the solutions' grid", required=True),
+        Name("P_f_data_lo", ("f",), "P_f_data" + _BOOT[0]),
+        Name("P_f_data_hi", ("f",), "P_f_data" + _BOOT[1]),
+        Name("P_f_solution", ("solution", "f"), "P_f of each solution (renormalised on [0, 8])", required=True),
+        Name("L1", ("solution",), "L1 distance of P_f, data against solution (with the data's mass beyond f = 8)",
+             required=True),
+        Name("L1_lo", ("solution",), "L1" + _BASIC[0]),
+        Name("L1_hi", ("solution",), "L1" + _BASIC[1]),
+        Name("L1_se", ("solution",), "L1" + _BOOT[2]),
+        Name("L1_noise_floor", (), "mean L1 of a bootstrap replica against the data: the L1 sampling noise makes"),
+        Name("L1_excess", ("solution",), "L1 - L1_noise_floor: what the law's shape adds to the noise",
+             note="about 0 (within L1_se) for forces drawn from the solution's own law"),
+        Name("KS", ("solution",), "Kolmogorov-Smirnov distance to the solution's CDF (scipy.stats.kstest)",
+             required=True),
+        Name("KS_lo", ("solution",), "KS" + _BASIC[0]),
+        Name("KS_hi", ("solution",), "KS" + _BASIC[1]),
+        Name("KS_se", ("solution",), "KS" + _BOOT[2]),
+        Name("P_small_data", (), "data's P_f averaged over f < 0.1", required=True),
+        Name("P_small_data_lo", (), "P_small_data" + _BOOT[0]),
+        Name("P_small_data_hi", (), "P_small_data" + _BOOT[1]),
+        Name("P_small_data_se", (), "P_small_data" + _BOOT[2]),
+        Name("P_small_solution", ("solution",), "solution's P_f averaged over f < 0.1"),
+        Name("tail_rate_data", ("tail_window",), "data's exponential tail rate on the window",
+             note="maximum likelihood of an exponential truncated to the window", required=True),
+        Name("tail_rate_data_lo", ("tail_window",), "tail_rate_data" + _BOOT[0]),
+        Name("tail_rate_data_hi", ("tail_window",), "tail_rate_data" + _BOOT[1]),
+        Name("tail_rate_data_se", ("tail_window",), "tail_rate_data" + _BOOT[2]),
+        Name("tail_rate_solution", ("solution", "tail_window"), "solution's exponential tail rate on the window",
+             note="the same estimator on the solution's P_f"),
+        Name("z_L1", ("solution", "solution2"), "(L1 of A - L1 of B) over its paired bootstrap standard error",
+             note="negative: A closer"),
+        Name("z_KS", ("solution", "solution2"), "(KS of A - KS of B) over its paired bootstrap standard error"),
+        Name("z_P_small", ("solution", "solution2"), "(|P_small error| of A - of B) over its paired standard error"),
+        Name("z_tail", ("solution", "solution2"), "(|tail rate error| of A - of B), window 1.5-4, over its paired "
+             "standard error"),
+        Name("P_theta_data", ("theta_bin",), "data's contact-angle density times 2 pi (1 = isotropic)",
+             note="only where every angle is known"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full comparison of measured forces (SUBSET)"),
+        Attr("source", "edwards_full VERSION"), Attr("subset", "all, z4 or z4-pairs", required=True),
+        Attr("n_contacts, n_packings", "contacts and packings of the subset"),
+        Attr("bootstrap, n_boot, seed, interval", "the bootstrap: units (packings or contacts), replicas, seed"),
+        Attr("data_sources, solution_sources, solution_scenes", "where the data and the solutions came from"),
+        Attr("tail_windows", "the windows of the tail fit"), Attr("normalisation", "f = F/<F>, in words"),
+        Attr("epsilon_data, phi_data", "the data's angle law fitted to 1 + epsilon cos 2(theta - phi) (moments)"),
+        Attr("history", "the command line"),
+    )),
+)
+
 FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE,
-                                       "sweep": SWEEP}
-_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample") for g in FILES[f] for n in g.names}
+                                     "contacts": CONTACTS, "comparison": COMPARISON, "sweep": SWEEP}
+_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample", "contacts", "comparison") for g in FILES[f] for n in g.names}
 
 
 # -- building variables ---------------------------------------------------------------------------------
@@ -609,6 +723,10 @@ _FILE_INTRO = {
     "checkpoint": ("The checkpoint", "Written by `edwards-full solve --checkpoint`, read by `--resume`."),
     "sweep": ("The sweep file", "Written by `edwards-full sweep SWEEP.json --out SWEEP.nc` / "
               "`edwards_full.sweep.run_sweep`: every point of a sweep stacked over the sweep's axes."),
+    "contacts": ("The contact file", "Measured contact forces (`edwards_full.contacts`): written by `edwards-full "
+                 "packings`, read by `edwards_full.contacts.read` and `edwards-full compare`.  Forces and angles are "
+                 "float32, every variable zlib-compressed."),
+    "comparison": ("The comparison file", "Written by `edwards-full compare` / `edwards_full.compare.compare`."),
     "sample": ("The sample file", "Written by `edwards-full sample` / `edwards_full.sampling.sample`: fixed-bin "
                "sums over every chunk (float64), each statistic's names below."),
 }
