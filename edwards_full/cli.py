@@ -2,10 +2,15 @@
 
     edwards-full solve --method msa-1|msa-2|full --protocol exact|paper --grains N --seed S
                        --out FILE.nc [--scene SCENE.json] [--figures DIR] [--k K] [--start LAW|FILE.nc]
-                       [--checkpoint FILE.nc] [--resume FILE.nc] [--max-iter N] [--quiet]
+                       [--checkpoint FILE.nc] [--resume FILE.nc] [--max-iter N] [--format png|pdf|svg]
+                       [--dpi DPI] [--quiet]
     edwards-full scene --default | SCENE.json
-    edwards-full main [--out DIR] [--grains N] [--seed S]
+    edwards-full main [--out DIR] [--grains N] [--seed S] [--format png|pdf|svg] [--dpi DPI]
+    edwards-full --version
     edwards-full sample SOLUTION.nc --grains N --seed S --stat NAME [--stat NAME ...] --out STATS.nc
+    edwards-full compare FORCES [FORCES ...] --solution SOL.nc [--solution SOL2.nc ...] --out CMP.nc
+                         [--figures DIR] [--subset all|z4|z4-pairs]
+    edwards-full packings --grains N --packings M --pressure P [--stress-ratio R] --seed S --out PACKINGS.nc
 
 Bad arguments exit with status 2 and one line naming the problem, before any computation
 (every method rule included: :meth:`edwards_full.solver.Solver.check`; the memory a run needs;
@@ -145,6 +150,20 @@ def _config(args, method: str, scene):
     return config
 
 
+#: the figures' arguments (solve, main): format and resolution
+FIGURE_ARGS = (arg("--format", default="png", choices=["png", "pdf", "svg"], dest="fig_format",
+                   help="format of the figures (default png)"),
+               arg("--dpi", type=float, default=None, help="resolution of the figures (default 120)"))
+
+
+def _figure_options(args) -> dict:
+    """``fmt`` and ``dpi`` of the figures, checked before any work (one line, exit 2)."""
+    dpi = getattr(args, "dpi", None)
+    if dpi is not None and not (math.isfinite(dpi) and 10 <= dpi <= 2400):
+        raise UsageError(f"--dpi must be in [10, 2400], got {dpi:g}")
+    return {"fmt": getattr(args, "fig_format", "png"), "dpi": dpi}
+
+
 def partial_path(out: Path) -> Path:
     """Where an interrupted or failed run's result goes: beside ``out`` (``x.nc`` -> ``x.partial.nc``)."""
     out = Path(out)
@@ -171,7 +190,7 @@ def _write_partial(sol, out: Path, why: str) -> None:
 
 
 def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bool, start=None,
-               checkpoint=None, resume=None, label: str | None = None):
+               checkpoint=None, resume=None, label: str | None = None, figure_options: dict | None = None):
     """Solve, write the file, make figures; returns the Solution.
 
     Interrupted (Ctrl-C, SIGTERM) or failed: what was computed goes beside ``out``
@@ -210,7 +229,7 @@ def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bo
     if figures is not None:
         from .plots import plot_solution
 
-        plot_solution(sol.dataset, figures)
+        plot_solution(sol.dataset, figures, **(figure_options or {}))
     return sol
 
 
@@ -238,6 +257,7 @@ def _check_paths(outputs: dict, inputs: dict | None = None, directories: dict | 
          arg("--start", default=None, help="start law (exponential, uniform, half-normal) or a solution .nc"),
          arg("--checkpoint", default=None, help="write a resumable checkpoint here every 5 iterations"),
          arg("--resume", default=None, help="resume from this checkpoint (the same scene, settings and seed)"),
+         *FIGURE_ARGS,
          arg("--quiet", action="store_true"))
 def _cmd_solve(args) -> int:
     from .io import check_checkpoint, open_checkpoint, read, read_law
@@ -245,6 +265,7 @@ def _cmd_solve(args) -> int:
     seed = _seed(args.seed)
     scene = _load_scene(args.scene, args.protocol)
     cfg = _config(args, args.method, scene)
+    figure_options = _figure_options(args)
     start_file = args.start if args.start and str(args.start).endswith(".nc") else None
     _check_paths({"--out": args.out, "--checkpoint": args.checkpoint},
                  {"--scene": args.scene, "--start": start_file}, {"--figures": args.figures})
@@ -262,7 +283,7 @@ def _cmd_solve(args) -> int:
         except (ValueError, KeyError, TypeError) as err:
             raise UsageError(f"--start {start_file}: {err}") from None
     _run_solve(scene, cfg, seed, Path(args.out), Path(args.figures) if args.figures else None, args.quiet,
-               start=start, checkpoint=args.checkpoint, resume=args.resume)
+               start=start, checkpoint=args.checkpoint, resume=args.resume, figure_options=figure_options)
     return 0
 
 
@@ -285,6 +306,7 @@ def _cmd_scene(args) -> int:
          arg("--out", default="out"),
          arg("--grains", type=int, default=250_000),
          arg("--seed", type=int, default=0),
+         *FIGURE_ARGS,
          arg("--quiet", action="store_true"))
 def _cmd_main(args) -> int:
     """The README's main job: the paper's scene by the full solver, with the MSTE beside it."""
@@ -295,6 +317,7 @@ def _cmd_main(args) -> int:
     outdir = Path(args.out)
     scene = Scene()
     configs = {method: _config(args, method, scene) for method in MAIN_METHODS}  # every rule before any work
+    figure_options = _figure_options(args)
     _check_paths({}, None, {"--out": outdir})
     try:
         outdir.mkdir(parents=True, exist_ok=True)
@@ -306,8 +329,8 @@ def _cmd_main(args) -> int:
     sols = {}
     for method, cfg in configs.items():
         sols[method] = _run_solve(scene, cfg, seed, outdir / f"{method}.nc", outdir / f"figures_{method}",
-                                  args.quiet)
-    plot_overlay({m: s.dataset for m, s in sols.items()}, outdir / "figures_overlay")
+                                  args.quiet, figure_options=figure_options)
+    plot_overlay({m: s.dataset for m, s in sols.items()}, outdir / "figures_overlay", **figure_options)
     if not args.quiet:
         for m, s in sols.items():
             ds = s.dataset
@@ -450,6 +473,155 @@ def _check_address(address: str) -> None:
         raise SamplingError(f"--scheduler {address!r} is not a scheduler address (tcp://HOST:PORT)")
 
 
+# -- measured forces: compare (edwards_full.compare) ------------------------------------------------------
+def _parse_columns(text: str | None) -> dict | None:
+    if not text:
+        return None
+    out = {}
+    for part in text.split(","):
+        key, sep, val = part.partition("=")
+        if not sep or key.strip() not in ("f", "fx", "fy", "theta", "i", "j", "packing"):
+            raise UsageError(f"--columns wants KEY=COLUMN pairs with KEY in f, fx, fy, theta, i, j, packing; got {part!r}")
+        out[key.strip()] = val.strip()
+    return out
+
+
+@command("compare", "hold measured contact forces against solutions (L1, KS, weak forces, tail; bootstrap)",
+         arg("forces", nargs="+", help="contact files: CSV, LAMMPS local dump or the package's NetCDF"),
+         arg("--solution", action="append", required=True, help="a solution file (repeat for several)"),
+         arg("--label", action="append", default=None, help="a label per --solution (default: its method)"),
+         arg("--out", required=True),
+         arg("--figures", default=None, help="directory for the figures"),
+         arg("--subset", default="all", choices=["all", "z4", "z4-pairs"]),
+         arg("--columns", default=None, help="LAMMPS dump columns, e.g. f=c_2[2],i=c_1[1],j=c_1[2]"),
+         arg("--boot", type=int, default=1000, help="bootstrap replicas"),
+         arg("--seed", type=int, default=0),
+         arg("--quiet", action="store_true"))
+def _cmd_compare(args) -> int:
+    from .compare import closest, compare, plot_comparison, solution_law
+    from .contacts import ContactsError, read as read_contacts
+    from .io import NotASolutionError, check_writable, read, write
+
+    if args.boot < 20:
+        raise UsageError(f"--boot must be >= 20 for a 95 % interval, got {args.boot}")
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.label is not None and len(args.label) != len(args.solution):
+        raise UsageError(f"{len(args.label)} --label for {len(args.solution)} --solution")
+    try:
+        out = check_writable(args.out)
+        if args.figures:
+            Path(args.figures).mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UsageError(str(err)) from None
+    columns = _parse_columns(args.columns)
+    try:
+        data = [read_contacts(p, columns) for p in args.forces]
+        for d in data:
+            if args.subset != "all":
+                d.coordination()  # the subsets need the grain ids: say so before any work
+    except ContactsError as err:
+        raise UsageError(str(err)) from None
+    sols, sources = {}, {}
+    for k, path in enumerate(args.solution):
+        try:
+            ds = read(path)
+        except NotASolutionError as err:
+            raise UsageError(str(err)) from None
+        label = args.label[k] if args.label else ds.attrs["method"] + ("" if ds.attrs["method"] not in sols else f"-{k}")
+        if label in sols:
+            raise UsageError(f"two solutions labelled {label!r}: give --label")
+        try:
+            solution_law(ds, label)
+        except ContactsError as err:
+            raise UsageError(str(err)) from None
+        sols[label], sources[label] = ds, str(path)
+    try:
+        res = compare(data, sols, subset=args.subset, n_boot=args.boot, seed=args.seed, sources=sources)
+    except ContactsError as err:
+        raise UsageError(str(err)) from None
+    res.attrs["history"] = "edwards-full compare " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
+    write(res, out)
+    if args.figures:
+        plot_comparison(res, args.figures)
+    if not args.quiet:
+        a = res.attrs
+        sys.stderr.write(f"[compare] {a['n_contacts']:,d} contacts of {a['n_packings']} packings ({a['subset']}); "
+                         f"P_f(f<0.1) = {float(res.P_small_data):.3f} [{float(res.P_small_data_lo):.3f}, "
+                         f"{float(res.P_small_data_hi):.3f}], tail rate {float(res.tail_rate_data[0]):.3f}; "
+                         f"L1 noise floor {float(res.L1_noise_floor):.4f}\n")
+        for k, lab in enumerate(res.solution.values):
+            sys.stderr.write(f"[compare] {lab}: L1 {float(res.L1[k]):.4f} [{float(res.L1_lo[k]):.4f}, "
+                             f"{float(res.L1_hi[k]):.4f}] (excess {float(res.L1_excess[k]):+.4f}), KS "
+                             f"{float(res.KS[k]):.4f}, P_f(f<0.1) {float(res.P_small_solution[k]):.3f}, tail "
+                             f"{float(res.tail_rate_solution[k, 0]):.3f}\n")
+        if len(sols) > 1:
+            for stat in ("L1", "KS", "P_small", "tail"):
+                best, margin = closest(res, stat)
+                sys.stderr.write(f"[compare] closest by {stat}: {best} (by {margin:.1f} SE)\n")
+        sys.stderr.write(f"[compare] wrote {out}\n")
+    return 0
+
+
+# -- jammed packings from LAMMPS (edwards_full.packings, extra [dem]) ---------------------------------------
+@command("packings", "jammed packings from LAMMPS (O'Hern protocol), checked, as a contact file",
+         arg("--grains", type=int, default=1000),
+         arg("--packings", type=int, default=40),
+         arg("--pressure", type=float, required=True, help="target pressure, units of the spring constant"),
+         arg("--stress-ratio", type=float, default=1.0, dest="stress_ratio", help="target sigma_xx / sigma_yy"),
+         arg("--seed", type=int, default=0),
+         arg("--max-redraws", type=int, default=None, dest="max_redraws",
+             help="packings allowed to fail before giving up (default: --packings)"),
+         arg("--out", required=True),
+         arg("--quiet", action="store_true"))
+def _cmd_packings(args) -> int:
+    from .errors import PackingError
+    from .io import check_writable
+    from .packings import PackingProtocol, load_lammps, make_packings
+
+    if args.seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    if args.packings < 1:
+        raise UsageError(f"--packings must be >= 1, got {args.packings}")
+    try:
+        proto = PackingProtocol(n_grains=args.grains, pressure=args.pressure, stress_ratio=args.stress_ratio)
+        out = check_writable(args.out)
+        load_lammps()
+    except (PackingError, OSError) as err:
+        raise UsageError(str(err)) from None
+
+    def show(seed, pk):
+        if not args.quiet:
+            tag = "kept" if pk.ok else f"REDRAWN ({pk.why})"
+            sys.stderr.write(f"[packings] seed {seed}: p = {pk.pressure:.4g}, sxx/syy = {pk.stress[0] / pk.stress[1]:.3f}, "
+                             f"Z = {pk.Z:.3f}, net force {pk.force_balance:.1e}, phi = {pk.packing_fraction:.4f}, "
+                             f"{pk.n_minimisations} minimisations, {pk.seconds:.1f} s: {tag}\n")
+            sys.stderr.flush()
+
+    history = ("edwards-full packings --grains {} --packings {} --pressure {:g} --stress-ratio {:g} "
+               "--seed {}".format(args.grains, args.packings, args.pressure, args.stress_ratio, args.seed))
+
+    def keep(part):  # every packing kept is on disk at once (partial = 1 until the last)
+        part.attrs["history"] = history
+        part.to_netcdf(out)
+
+    try:
+        contacts = make_packings(proto, args.packings, args.seed, max_redraws=args.max_redraws, progress=show,
+                                 on_kept=keep)
+    except PackingError as err:
+        sys.stderr.write(f"edwards-full: {err}\n")
+        return 3
+    contacts.attrs["history"] = history
+    contacts.to_netcdf(out)
+    if not args.quiet:
+        m = contacts.meta
+        sys.stderr.write(f"[packings] {contacts.n_packings} packings ({contacts.attrs['n_redrawn']} redrawn): Z "
+                         f"{m['Z'].mean():.3f}, pressure error mean {m['pressure_error'].mean():.1e} worst "
+                         f"{m['pressure_error'].max():.1e}, net force worst {m['force_balance'].max():.1e}, "
+                         f"{m['packing_seconds'].mean():.1f} s a packing; wrote {out}\n")
+    return 0
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse, but a bad argument is one line (no usage dump) and exit status 2."""
 
@@ -459,7 +631,10 @@ class _Parser(argparse.ArgumentParser):
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of every command in :data:`COMMANDS`."""
+    from . import __version__
+
     p = _Parser(prog="edwards-full", description=__doc__.split("\n\n")[0])
+    p.add_argument("--version", action="version", version=f"edwards-full {__version__}")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for cmd in COMMANDS.values():
         sp = sub.add_parser(cmd.name, help=cmd.help)
@@ -471,12 +646,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from .interrupts import exit_status, terminate_as_interrupt
+    from .provenance import command_line, invocation
 
     terminate_as_interrupt()  # SIGTERM (a batch scheduler's stop) is handled as Ctrl-C is
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return int(args.func(args) or 0)
+        with invocation(command_line(argv)):  # every file written records this command line (history)
+            return int(args.func(args) or 0)
     except UsageError as err:
         sys.stderr.write(f"edwards-full: error: {err}\n")
         return 2
@@ -495,3 +672,54 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":  # pragma: no cover
     sys.exit(main())
+
+
+# -- sweep (issue 15) ------------------------------------------------------------------------------------
+@command("sweep", "solve many scenes (a product grid or a list), resumable, in process or on Dask",
+         arg("spec", help="the sweep specification (JSON: scene, config, seed, axes or points)"),
+         arg("--out", required=True, help="the combined NetCDF file (points go to OUT.points/)"),
+         arg("--workers", type=int, default=None, help="a dask.distributed LocalCluster of W one-thread workers"),
+         arg("--scheduler", default=None, help="the address of a running Dask scheduler"),
+         arg("--resume", action="store_true", help="continue: solve only the points without a file"),
+         arg("--warm", action="store_true", help="start each point from its predecessor along the first axis"),
+         arg("--figures", default=None, help="directory for the status and P_f(0) maps"),
+         arg("--quiet", action="store_true"))
+def _cmd_sweep(args) -> int:
+    """``edwards-full sweep``: every check (the specification, every point, the executor) before any solve."""
+    import numpy as np
+
+    from .errors import SweepError
+    from .sweep import load_spec, plot_sweep, points_dir, run_sweep
+
+    if args.workers is not None and args.scheduler is not None:
+        raise UsageError("give --workers or --scheduler, not both")
+    try:
+        if args.workers is not None or args.scheduler is not None:
+            from .sampling import need_dask
+
+            need_dask()
+        if args.workers is not None and args.workers < 1:
+            raise UsageError(f"--workers must be >= 1, got {args.workers}")
+        spec = load_spec(args.spec)
+        if args.figures:
+            Path(args.figures).mkdir(parents=True, exist_ok=True)
+    except (SweepError, SamplingError, OSError) as err:
+        raise UsageError(str(err)) from None
+    t0 = time.perf_counter()
+    try:
+        ds = run_sweep(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
+                       warm=args.warm, progress=not args.quiet)
+    except SweepError as err:
+        raise UsageError(str(err)) from None
+    except KeyboardInterrupt:
+        sys.stderr.write(f"edwards-full: sweep interrupted; the finished points are in {points_dir(args.out)} "
+                         "(--resume continues)\n")
+        return 130
+    if args.figures:
+        plot_sweep(ds, args.figures)
+    if not args.quiet:
+        st = ds["status"].values.ravel()
+        counts = ", ".join(f"{n} {s}" for s, n in zip(*np.unique(st.astype(str), return_counts=True)))
+        sys.stderr.write(f"[sweep] {spec.n_points} points ({counts}) in {time.perf_counter() - t0:.1f} s; "
+                         f"wrote {args.out}\n")
+    return 0

@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import xarray as xr
 
-from . import __version__
 from . import observables as ob
+from . import provenance
 from .fabric import angle_density
 from .scene import Symmetry
-from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, entry, has_entry, variable
+from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, binned, entry, has_entry, variable
 from .statics import conditional_force_pdf, psi_bar
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -31,34 +31,88 @@ if TYPE_CHECKING:  # pragma: no cover
     from .population import GrainSample
     from .scene import Scene
 
-__all__ = ["build_dataset", "theta_law", "THIN"]
+__all__ = ["build_dataset", "theta_law", "theta_target", "theta_edges", "THIN"]
 
 #: candidates per grain the observables are computed from
 THIN = 8
+#: blocks of grains behind the Monte Carlo error of P_f (batch means)
+P_F_BATCHES = 10
 
 
 def _centers(edges: np.ndarray) -> np.ndarray:
     return 0.5 * (edges[1:] + edges[:-1])
 
 
+def theta_edges(scene: "Scene") -> np.ndarray:
+    """Bin edges of the collapsed angle law P_theta on the scene's reduced domain, shape (N_THETA_BINS + 1,)."""
+    sym = scene.symmetry()
+    if sym.level == "isotropic":
+        sym = Symmetry("reflect")
+    return np.linspace(0.0, sym.period, N_THETA_BINS + 1)
+
+
+def _theta_ratio(theta: np.ndarray, scene: "Scene", repeats: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(centres, histogram of the reduced angles over the fabric's one-angle density (mean 1), its standard
+    error): contacts counted as independent (an approximation: a grain's four angles are not), each grain
+    ``repeats`` times (the pooled iterations of one population repeat its grains)."""
+    sym = scene.symmetry()
+    if sym.level == "isotropic":
+        sym = Symmetry("reflect")
+    red = sym.reduce(theta).ravel()
+    edges = theta_edges(scene)
+    counts, _ = np.histogram(red, bins=edges)
+    c = _centers(edges)
+    target = angle_density(scene.fabric, c)
+    ratio = (counts / counts.mean()) / (target / target.mean())
+    with np.errstate(divide="ignore", invalid="ignore"):
+        err = np.where(counts > 0, ratio / np.sqrt(counts / repeats), np.nan)
+    return c, ratio, err
+
+
 def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.ndarray]:
-    """Collapsed angle law of the output grains on the reduced domain, relative to the target (1 = exact).
+    """Collapsed angle law of the output grains on the reduced domain, relative to the fabric's one-angle
+    density 1 + eps cos 2(theta - phi) (1 where the output follows it).
 
     Returns
     -------
     centres : ndarray, shape (N_THETA_BINS,)
     ratio : ndarray, shape (N_THETA_BINS,)
+        On :func:`theta_edges`.
     """
-    sym = scene.symmetry()
-    if sym.level == "isotropic":
-        sym = Symmetry("reflect")
-    red = sym.reduce(sample.theta).ravel()
-    edges = np.linspace(0.0, sym.period, N_THETA_BINS + 1)
-    counts, _ = np.histogram(red, bins=edges)
-    c = _centers(edges)
-    target = angle_density(scene.fabric, c)
-    ratio = (counts / counts.mean()) / (target / target.mean())
+    c, ratio, _ = _theta_ratio(sample.contact_angles(), scene)
     return c, ratio
+
+
+#: the exact protocol's target for P_theta is drawn from the fabric: this many draws per solver grain,
+#: at least THETA_TARGET_MIN and at most THETA_TARGET_MAX (100 000 draws: 1.2 s on a loaded 2-core box)
+THETA_TARGET_PER_GRAIN, THETA_TARGET_MIN, THETA_TARGET_MAX = 4, 20_000, 200_000
+
+
+def theta_target(scene: "Scene", n_grains: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """What P_theta should be under the scene's protocol, with its Monte Carlo standard error.
+
+    Paper protocol: 1 (the attempted angles are tuned so that the stable grains' angles follow the
+    fabric's one-angle density).  Exact protocol: the stable grains of the fabric *as drawn*: the
+    steric exclusion between neighbouring contacts makes their one-angle law non-uniform (on the
+    paper's quartered fabric 0.43 at a quadrant's edge to 1.40 at its middle), so an independent draw
+    of the fabric (seed ``[seed, 11]``, apart from the solve's streams) is the target.
+
+    Returns
+    -------
+    target, err : ndarray, shape (N_THETA_BINS,)
+    """
+    if scene.protocol == "paper":
+        return np.ones(N_THETA_BINS), np.zeros(N_THETA_BINS)
+    if scene.is_mixed:  # the four-contact draw below is not a mix's fabric: no target rather than a wrong one
+        return np.full(N_THETA_BINS, np.nan), np.full(N_THETA_BINS, np.nan)
+    from .fabric import sample_fabric
+    from .statics import solve_grains
+
+    n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
+    theta = sample_fabric(scene.fabric, n, np.random.default_rng(np.random.SeedSequence([int(seed), 11])))
+    stable = solve_grains(theta).stable
+    _, target, err = _theta_ratio(theta[stable], scene)
+    return target, err
 
 
 class _Observed:
@@ -104,18 +158,19 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_f, _, _ = o.pdf_f
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
-    t_rep = np.repeat(o.sample.t.ravel(), 4)
-    return {"f": variable("f", _centers(GRIDS["f_edges"])), "P_f": variable("P_f", P_f),
-            "fx": variable("fx", _centers(GRIDS["fx_edges"])), "P_fx": variable("P_fx", P_fx),
+    t_rep = o.sample.contact_t()
+    P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES)
+    return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
+            **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),
             "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample))}
 
 
 def _loads(o: _Observed) -> dict[str, xr.Variable]:
     P_w, mean_w = o.pdf_w
-    return {"rotation": variable("rotation", GRIDS["rotation"]), "w": variable("w", _centers(GRIDS["w_edges"])),
+    return {"rotation": variable("rotation", GRIDS["rotation"]), **binned("w", GRIDS["w_edges"]),
             "P_w": variable("P_w", P_w), "mean_w": variable("mean_w", mean_w),
-            "s_st": variable("s_st", _centers(GRIDS["s_st_edges"])), "t": variable("t", _centers(GRIDS["t_edges"])),
+            **binned("s_st", GRIDS["s_st_edges"]), **binned("t", GRIDS["t_edges"]),
             "P_st": variable("P_st", o.pdf_st)}
 
 
@@ -125,13 +180,37 @@ def _grain_factor(o: _Observed) -> dict[str, xr.Variable]:
     C_F, mean_F1 = conditional_force_pdf(o.sol.solver.statics, GRIDS["s_c"], GRIDS["F1_edges"], o.bank_weights)
     return {"s": variable("s", s), "Psi_bar": variable("Psi_bar", psi),
             "Psi_bar_density": variable("Psi_bar_density", psi / norm if norm > 0 else psi),
-            "s_c": variable("s_c", GRIDS["s_c"]), "F1": variable("F1", _centers(GRIDS["F1_edges"])),
+            "s_c": variable("s_c", GRIDS["s_c"]), **binned("F1", GRIDS["F1_edges"]),
             "C_F": variable("C_F", C_F), "mean_F_given_s": variable("mean_F_given_s", mean_F1)}
 
 
 def _fabric(o: _Observed) -> dict[str, xr.Variable]:
-    th_c, p_th = theta_law(o.sample, o.scene)
-    return {"theta_red": variable("theta_red", th_c), "P_theta": variable("P_theta", p_th)}
+    # exact protocol: the pooled iterations repeat the population's grains, so count each once (the paper
+    # protocol draws its grains afresh from the bank of attempted angles every iteration)
+    repeats = max(o.sample.n / o.config.n_grains, 1.0) if o.scene.protocol == "exact" else 1.0
+    th_c, p_th, err = _theta_ratio(o.sample.contact_angles(), o.scene, repeats=repeats)
+    target, target_err = theta_target(o.scene, o.config.n_grains, o.sol.seed)
+    return {**binned("theta_red", theta_edges(o.scene), th_c), "P_theta": variable("P_theta", p_th),
+            "P_theta_err": variable("P_theta_err", err), "P_theta_target": variable("P_theta_target", target),
+            "P_theta_target_err": variable("P_theta_target_err", target_err)}
+
+
+def _coordination(o: _Observed) -> dict[str, xr.Variable]:
+    """Per-z outputs, where the solver has them (:meth:`edwards_full.solver.Solver.per_z_outputs`)."""
+    per = o.sol.solver.per_z_outputs(o.res.pooled)
+    if per is None:
+        return {}
+    zs = list(per["mean_force"])
+    edges = GRIDS["f_edges"]
+    hist = o.sample.force_halves_by_z(edges.size - 1, 1.0 / (edges[1] - edges[0])).sum(axis=1)  # (n_z, nb + 1)
+    P_f_z = hist[:, :-1] / (hist.sum(axis=1, keepdims=True) * np.diff(edges))
+    counts = o.sol.solver.grains.counts
+    return {"z": variable("z", np.array(zs, dtype=np.int64)),
+            "P_z": variable("P_z", np.array([per["coordination"][z] for z in zs])),
+            "n_grains_z": variable("n_grains_z", np.array([counts[z] for z in zs], dtype=np.int64)),
+            "P_f_z": variable("P_f_z", P_f_z),
+            "mean_F_ratio_z": variable("mean_F_ratio_z", np.array([per["mean_force"][z] for z in zs])),
+            "ess_z": variable("ess_z", np.array([per["ess"][z] for z in zs]))}
 
 
 def _law(o: _Observed) -> dict[str, xr.Variable]:
@@ -140,11 +219,17 @@ def _law(o: _Observed) -> dict[str, xr.Variable]:
     return density_variables(o.sol.solver.density(o.res.state, o.sample))
 
 
+def _judged(fit: dict) -> dict[str, Any]:
+    """The attributes that say how a fit went: how, whether usable, its quality, chi^2/dof, why."""
+    return {"method": fit.get("method", ""), "ok": int(bool(fit.get("ok", False))),
+            "quality": fit.get("quality", "failed"), "chi2_dof": float(fit.get("chi2_dof", np.nan)),
+            "message": fit.get("message", "")}
+
+
 def _fit_vars(prefix: str, fit: dict) -> dict[str, xr.Variable]:
     out = {}
     for n in FIT_FAMILIES[prefix][0]:
-        out[f"fit_{prefix}_{n}"] = variable(f"fit_{prefix}_{n}", fit.get(n, np.nan), method=fit.get("method", ""),
-                                            ok=int(bool(fit.get("ok", False))))
+        out[f"fit_{prefix}_{n}"] = variable(f"fit_{prefix}_{n}", fit.get(n, np.nan), **_judged(fit))
         out[f"fit_{prefix}_{n}_err"] = variable(f"fit_{prefix}_{n}_err", fit.get(f"{n}_err", np.nan))
     return out
 
@@ -164,10 +249,10 @@ def _fits(o: _Observed) -> dict[str, xr.Variable]:
     out["chicago_param2"] = variable("chicago_param2", np.array(["a", "b", "c", "d"]))
     out["chicago_cov"] = variable("chicago_cov", cov)
     tail = ob.fit_tail(f, P_f, n_eff)
-    out["fit_tail_decay"] = variable("fit_tail_decay", tail.get("kappa", np.nan), method=tail.get("method", ""))
+    out["fit_tail_decay"] = variable("fit_tail_decay", tail.get("kappa", np.nan), **_judged(tail))
     out["fit_tail_decay_err"] = variable("fit_tail_decay_err", tail.get("kappa_err", np.nan))
-    low = ob.fit_powerlaw_low(f, P_f)
-    out["fit_powerlaw_alpha"] = variable("fit_powerlaw_alpha", low.get("alpha", np.nan), method=low.get("method", ""))
+    low = ob.fit_powerlaw_low(f, P_f, n_eff=n_eff)
+    out["fit_powerlaw_alpha"] = variable("fit_powerlaw_alpha", low.get("alpha", np.nan), **_judged(low))
     out["fit_powerlaw_alpha_err"] = variable("fit_powerlaw_alpha_err", low.get("alpha_err", np.nan))
     out.update(_fit_vars("bessel", ob.fit_bessel_x(fx, P_fx, n_eff_x)))
     out.update(_fit_vars("pw", ob.fit_pw(w, P_w[0], o.n_grains_eff)))
@@ -200,8 +285,7 @@ def _attrs(o: _Observed) -> dict[str, Any]:
     attrs: dict[str, Any] = {
         "Conventions": "CF-1.8",
         "title": f"edwards_full solution ({cfg.method}, {scene.protocol} protocol)",
-        "history": f"edwards-full solve, seed {sol.seed}",
-        "source": f"edwards_full {__version__}",
+        **provenance.attrs(sol.call or provenance.api_call("solve", scene, cfg, seed=sol.seed)),
         "method": cfg.method, "fabric_protocol": scene.protocol, "scene": scene.to_json(),
         "config": cfg.to_json(), "n_grains": int(cfg.n_grains), "seed": int(sol.seed),
         "converged": int(res.converged), "status": res.status, "message": res.message,
@@ -218,7 +302,7 @@ def _attrs(o: _Observed) -> dict[str, Any]:
 
 
 #: the groups, in the order of schema.SOLUTION
-GROUPS = (_forces, _loads, _grain_factor, _fabric, _law, _fits, _history)
+GROUPS = (_forces, _loads, _grain_factor, _fabric, _coordination, _law, _fits, _history)
 
 
 def build_dataset(sol: "Solution") -> xr.Dataset:

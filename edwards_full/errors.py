@@ -14,6 +14,7 @@ __all__ = [
     # bad input
     "SceneError", "ConfigError", "NotASolutionError", "SamplingError", "DaskUnavailableError", "UsageError",
     "CheckpointError", "ResourceError", "OutputError",
+    "SweepError",
     # the numerics
     "SolverFailure", "StressControlError",
     # diagnostics of a result that was kept
@@ -54,6 +55,8 @@ class ResourceError(ConfigError):
 
 class OutputError(OSError):
     """An output could not be written (a full disk, a file-size limit); nothing was replaced."""
+class SweepError(ValueError):
+    """A sweep specification that cannot run: unknown field, empty axis, a value a scene or the settings refuse."""
 
 
 class UsageError(Exception):
@@ -118,3 +121,15 @@ class KBiasWarning(RuntimeWarning):
 
 class WeightDegeneracyWarning(RuntimeWarning):
     """The importance weights collapsed onto few candidates (mean per-grain ESS below 30 %)."""
+
+
+# -- measured contact forces and packings (edwards_full.contacts, edwards_full.packings) -------------------
+class ContactsError(ValueError):
+    """A contact-force file that cannot be read as forces (missing column, negative force, ...): one line."""
+
+
+class PackingError(RuntimeError):
+    """The packing engine (LAMMPS) is missing, or a packing could not be made within the redraw budget."""
+
+
+__all__ += ["ContactsError", "PackingError"]

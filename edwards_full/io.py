@@ -21,7 +21,7 @@ import xarray as xr
 from .density import DensityEstimate
 from .errors import CheckpointError, NotASolutionError, OutputError
 from .scene import Scene, Symmetry
-from .schema import required_attrs, required_variables, variable
+from .schema import binned, required_attrs, required_variables, variable
 from .solver import METHODS, SolutionLaw
 
 __all__ = ["write", "read", "density_from_dataset", "NotASolutionError",
@@ -151,16 +151,17 @@ def _write_failure(p: Path, tmp: Path, err: BaseException) -> str:
     return f"could not write {p}: {why} ({space}); nothing was replaced: {kept}"
 
 
-def write(ds: xr.Dataset, path: str | os.PathLike) -> Path:
+def write(ds: xr.Dataset, path: str | os.PathLike, encoding: dict | None = None) -> Path:
     """Write atomically (a temporary ``.part`` beside it, then rename): a crash never leaves half a file.
 
     A failed write (a full disk, a file-size limit, an interrupt) removes the ``.part`` and leaves
-    ``path`` as it was; :class:`~edwards_full.errors.OutputError` says why and where.
+    ``path`` as it was; :class:`~edwards_full.errors.OutputError` says why and where.  ``encoding`` is
+    xarray's per-variable encoding (e.g. compression), as for ``Dataset.to_netcdf``.
     """
     p = check_writable(path)
     tmp = p.with_name(p.name + ".part")
     try:
-        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4")
+        ds.to_netcdf(tmp, engine="netcdf4", format="NETCDF4", encoding=encoding)
         os.replace(tmp, p)
     except BaseException as err:
         try:
@@ -207,8 +208,8 @@ def read(path: str | os.PathLike) -> xr.Dataset:
 def density_variables(dens: DensityEstimate) -> dict[str, xr.Variable]:
     """The solution file's variables of a law: coordinates ``x_grid``, ``theta_grid`` and ``log_P_Ftheta``."""
     return {
-        "x_grid": variable("x_grid", dens.x_centers),
-        "theta_grid": variable("theta_grid", dens.theta_centers),
+        **binned("x_grid", dens.x_edges, dens.x_centers),
+        **binned("theta_grid", dens.theta_edges, dens.theta_centers),
         "log_P_Ftheta": variable("log_P_Ftheta", dens.log_cond, symmetry=dens.symmetry.level,
                                  density_scale=dens.scale, x_tail=dens.x_tail, tail_slope=dens.tail_slope,
                                  bandwidth_x=dens.bandwidth[0], bandwidth_theta=dens.bandwidth[1], n_eff=dens.n_eff,
