@@ -8,6 +8,8 @@ of that (3 for "the same law", and a wrong implementation must miss by more than
 """
 from __future__ import annotations
 
+import dataclasses
+
 import json
 import math
 import warnings
@@ -193,11 +195,15 @@ def test_checkpoint_resume_and_file(tmp_path, mix_solutions):
     assert ds.attrs["method"] == "full-z" and Scene.from_json(ds.attrs["scene"]) == sol.scene
     ck = tmp_path / "ck.nc"
     cfg = SolverConfig(method="full-z", n_grains=800, k=8, max_iter=2, min_iter=2)
+    longer = dataclasses.replace(cfg, max_iter=4)  # max_iter counts the whole run, the resumed part included
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         solve(sol.scene, cfg, seed=1, checkpoint=ck, checkpoint_every=2)
-        again = solve(sol.scene, cfg, seed=1, resume=ck)
+        again = solve(sol.scene, longer, seed=1, resume=ck)
+        whole = solve(sol.scene, longer, seed=1)
     assert len(again.result.history["residual"]) == 4
+    # a resumed mix is the uninterrupted run (the per-z proposal state travels in the checkpoint)
+    np.testing.assert_array_equal(again.result.history["residual"], whole.result.history["residual"])
     assert set(again.result.state.u_moments) == {3, 4, 5, 6}
 
 
