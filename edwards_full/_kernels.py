@@ -229,6 +229,43 @@ def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out
                 sums_out[blk, 1] += 4.0 * w * w
 
 
+@_serial
+def sort_order(x, lo, hi, order_out, count):  # pragma: no cover - compiled
+    """The order that sorts ``x`` (all within [lo, hi]) ascending, by one bucket pass: ``order_out`` (m,).
+
+    One bucket per value (``count`` (m + 1,) int64 scratch), then an insertion sort within each
+    bucket (about one element): O(m) against argsort's O(m log m).  Equal values keep their input
+    order; for distinct values the order is the only one, argsort's.
+    """
+    m = x.size
+    scale = m / (hi - lo)
+    count[:] = 0
+    for i in range(m):
+        b = int((x[i] - lo) * scale)
+        b = min(max(b, 0), m - 1)
+        count[b + 1] += 1
+    for b in range(m):
+        count[b + 1] += count[b]
+    for i in range(m):
+        b = int((x[i] - lo) * scale)
+        b = min(max(b, 0), m - 1)
+        order_out[count[b]] = i
+        count[b] += 1
+    # count[b] is now the end of bucket b; its start is the previous bucket's end
+    start = 0
+    for b in range(m):
+        end = count[b]
+        for p in range(start + 1, end):  # insertion sort of the bucket
+            v = order_out[p]
+            xv = x[v]
+            q = p - 1
+            while q >= start and x[order_out[q]] > xv:
+                order_out[q + 1] = order_out[q]
+                q -= 1
+            order_out[q + 1] = v
+        start = end
+
+
 @_jit
 def weighted_force_sums(s, t, W, c, d, sum_out):  # pragma: no cover - compiled
     """sum over candidates of W t G (G = sum_beta g_beta) per grain block: ``sum_out`` (BLOCKS,)."""

@@ -38,7 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
+           "weighted_moments", "sort_order", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -170,6 +170,21 @@ def weighted_moments(W: np.ndarray, t: np.ndarray, G: np.ndarray) -> np.ndarray:
         return mom.sum(axis=0) / n
     u = t * G
     return np.array([np.sum(W * t), np.sum(W * t * t), np.sum(W * u), np.sum(W * u * u)]) / n
+
+
+def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Indices that sort ``x`` (values within [lo, hi]) ascending, as ``np.argsort(x)``.
+
+    Compiled: one bucket pass (O(m)); equal values may come in another order than argsort's,
+    which changes nothing where equal keys carry equal data (the MSTE's pool: a tie is the same
+    contacts drawn twice).
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    if compiled() and x.size > 1:
+        order = np.empty(x.size, dtype=np.intp)
+        _kernels.sort_order(x, float(lo), float(hi), order, np.empty(x.size + 1, dtype=np.int64))
+        return order
+    return np.argsort(x)
 
 
 # -- the full solver's passes ----------------------------------------------------------------------------

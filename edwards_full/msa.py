@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernels
 from .config import SolverConfig
 from .density import DensityEstimate, estimate_density
 from .fabric import angle_density, sample_fabric
@@ -177,7 +178,7 @@ class MSASolver(Solver):
         w_x, w_y = self.attempted_loads(state, m, rng)
         tsum = w_x + w_y
         s_pool = (w_x - w_y) / tsum
-        order = np.argsort(s_pool)
+        order = kernels.sort_order(s_pool, -1.0, 1.0)  # s = (w_x - w_y) / (w_x + w_y) lies in [-1, 1]
         s_pool, w_x, w_y, tsum = s_pool[order], w_x[order], w_y[order], tsum[order]
         diag: dict = {}
         lam = state.lam
@@ -187,8 +188,7 @@ class MSASolver(Solver):
             diag["starved_fraction"] = 0.0
         else:
             statics = self.statics
-            lo = np.searchsorted(s_pool, statics.s_lo, side="left")
-            hi = np.searchsorted(s_pool, statics.s_hi, side="right")
+            lo, hi = self._interval_bounds(s_pool)
             starved = hi <= lo
             diag["starved_fraction"] = float(starved.mean())
             # an interval narrower than the pool's spacing: take the nearest attempted load
@@ -210,11 +210,38 @@ class MSASolver(Solver):
             t = t / growth
             diag["growth"] = float(growth)
         sample = GrainSample(statics, s[:, None], t[:, None], np.ones((n, 1)))
-        F, theta, _ = sample.contacts()
-        new = MSAState.from_contacts(F, theta, lam, q_log)
+        if self.paper:
+            F, theta, _ = sample.contacts()
+            new = MSAState.from_contacts(F, theta, lam, q_log)
+        else:  # the grains keep their angles: |cos|, |sin| once per solve (|F c| = |F| |c|: the same numbers)
+            F = np.abs(statics.forces(s[:, None], t[:, None])[:, 0, :])
+            ac, as_ = self._abs_trig()
+            new = MSAState((F * ac).ravel(), (F * as_).ravel(), lam, q_log)
         diag.update(lambda_x=float(lam[0]), lambda_y=float(lam[1]), ess=1.0, ess_global=1.0,
                     tilt_reached=float(self.tilt_reached))
         return new, sample, diag
+
+    def _interval_bounds(self, s_pool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """searchsorted(s_pool, s_lo, 'left') and (s_pool, s_hi, 'right') of the grains, shape (n,).
+
+        The queries go in ascending order (the grains' orders, fixed for the solve): a sorted
+        search stays in cache, 10 times faster than 250 000 random binary searches in 10^6.
+        """
+        st = self.statics
+        if getattr(self, "_bound_orders", None) is None:
+            self._bound_orders = (np.argsort(st.s_lo), np.argsort(st.s_hi))
+        o_lo, o_hi = self._bound_orders
+        lo, hi = np.empty(st.n, dtype=np.intp), np.empty(st.n, dtype=np.intp)
+        lo[o_lo] = np.searchsorted(s_pool, st.s_lo[o_lo], side="left")
+        hi[o_hi] = np.searchsorted(s_pool, st.s_hi[o_hi], side="right")
+        return lo, hi
+
+    def _abs_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        """|cos theta|, |sin theta| of the grains' contacts, shape (n, 4) (exact protocol: fixed)."""
+        if getattr(self, "_trig", None) is None:
+            th = self.statics.theta
+            self._trig = (np.abs(np.cos(th)), np.abs(np.sin(th)))
+        return self._trig
 
     # -- exponential tilting ------------------------------------------------------
     def _solve_lambda(self, lam0, w_x, w_y, lo, hi):
