@@ -584,3 +584,194 @@ def upsilon_sums(s, t, W, c, d, rows, flat, n_x, inv_sdx, x_last, tail_slope, in
                 cell = a * nt + b
                 hist_out[blk, cell * (nl + 2) + li] += w
                 slog_out[blk, cell] += w * logu
+
+
+# -- counter-based random numbers: every candidate's draws from its own stream --------------------------
+#: the SplitMix64 constants (Steele, Lea & Flood 2014): the Weyl increment and the output mix
+GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+TWO_M53 = 2.0 ** -53
+#: draws a candidate's stream holds: slot 0 places s, 1 picks the component, 2 boosts a shape < 1,
+#: then three per Marsaglia-Tsang attempt (:data:`GAMMA_ATTEMPTS` at most)
+STREAM = 64
+GAMMA_ATTEMPTS = 20
+
+
+@_inline
+def _u01(key, ctr):  # pragma: no cover - compiled
+    """Uniform on (0, 1) at position ``ctr`` of the stream ``key``: SplitMix64's output of key + ctr golden."""
+    z = key + np.uint64(ctr) * GOLDEN
+    z = (z ^ (z >> _S30)) * MIX1
+    z = (z ^ (z >> _S27)) * MIX2
+    z = z ^ (z >> _S31)
+    return (float(z >> _S11) + 0.5) * TWO_M53
+
+
+@_inline
+def _gamma(key, base, a):  # pragma: no cover - compiled
+    """Gamma(a, 1) from the stream positions base + 2 ... (Marsaglia & Tsang 2000, Box-Muller normals;
+    a < 1 by the boost Gamma(a + 1) U^(1/a)); as ``kernels.counter_gamma``."""
+    aa = a + 1.0 if a < 1.0 else a
+    dd = aa - 1.0 / 3.0
+    cc = 1.0 / math.sqrt(9.0 * dd)
+    g = dd
+    for att in range(GAMMA_ATTEMPTS):
+        m = base + 3 + 3 * att
+        u1 = _u01(key, m)
+        u2 = _u01(key, m + 1)
+        u3 = _u01(key, m + 2)
+        x = math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
+        v = 1.0 + cc * x
+        if v <= 0.0:
+            continue
+        v = v * v * v
+        if math.log(u3) < 0.5 * x * x + dd - dd * v + dd * math.log(v):
+            g = dd * v
+            break
+    if a < 1.0:
+        g *= _u01(key, base + 2) ** (1.0 / a)
+    return g
+
+
+@_inline
+def _logsumexp2(l1, l2):  # pragma: no cover - compiled
+    hi = max(l1, l2)
+    return hi + math.log1p(math.exp(-abs(l1 - l2)))
+
+
+@_jit
+def fused_candidates(key, s_lo, width, c, d, rows, b1, b2, a1, a2, eps, log1m_eps, log_eps, lgam_a1, lgam_a2,
+                     flat, n_x, inv_sdx, x_last, tail_slope, inv_scale, log_scale, power, strata, jack,
+                     s_out, t_out, w_out, logw_out, ess_out, sums_out):  # pragma: no cover - compiled
+    """The full solver's pass 1 and its weights in one pass per grain (``kernels.fused_candidates``).
+
+    Per candidate j of grain i, from the stream positions (i k + j) :data:`STREAM` + ...: s on the
+    stable interval, the mixture component, u = t G from its Gamma law; the forces, the four log P
+    lookups and log w = power sum log P + log(t / 2) - log q(t | s).  Per grain: the weights
+    normalised, their Kish ESS fraction, the jackknife (``jack``).  Per fixed grain block
+    ``sums_out`` (BLOCKS, 5): sum W t, W t^2, W u, W u^2 (u = t G), and the non-finite log weights.
+    """
+    n, k = s_out.shape
+    nb = sums_out.shape[0]
+    la1b1 = a1 * math.log(b1)
+    la2b2 = a2 * math.log(b2)
+    last = n_x - 1.000001
+    for blk in prange(nb):
+        lo_g, hi_g = _block(n, nb, blk)
+        Gs = np.empty(k)
+        for i in range(lo_g, hi_g):
+            c0, c1, c2, c3 = c[i, 0], c[i, 1], c[i, 2], c[i, 3]
+            d0, d1, d2, d3 = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
+            r0, r1, r2, r3 = rows[i, 0] * n_x, rows[i, 1] * n_x, rows[i, 2] * n_x, rows[i, 3] * n_x
+            lo_i, w_i = s_lo[i], width[i]
+            mx = -np.inf
+            for j in range(k):
+                base = (i * k + j) * STREAM
+                r = _u01(key, base)
+                if strata == 1:
+                    s = lo_i + r * w_i
+                else:
+                    s = lo_i + (((j % strata) + r) / strata) * w_i
+                heavy = _u01(key, base + 1) < eps
+                u = _gamma(key, base, a2 if heavy else a1) / (b2 if heavy else b1)
+                g0 = 0.5 * (c0 + s * d0)
+                g1 = 0.5 * (c1 + s * d1)
+                g2 = 0.5 * (c2 + s * d2)
+                g3 = 0.5 * (c3 + s * d3)
+                G = g0 + g1 + g2 + g3
+                lu = math.log(u)
+                l1 = log1m_eps + (la1b1 + (a1 - 1.0) * lu - b1 * u - lgam_a1)
+                l2 = log_eps + (la2b2 + (a2 - 1.0) * lu - b2 * u - lgam_a2)
+                lG = math.log(G)
+                logq = _logsumexp2(l1, l2) + lG
+                t = u / G
+                lp = (_log_p(t * g0, r0, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g1, r1, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g2, r2, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g3, r3, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lw = power * lp + (LOG_HALF + lu - lG) - logq
+                if not math.isfinite(lw):
+                    sums_out[blk, 4] += 1.0
+                s_out[i, j] = s
+                t_out[i, j] = t
+                Gs[j] = G
+                logw_out[i, j] = lw
+                if lw > mx:
+                    mx = lw
+            # the weights within the grain (as weights.normalise_log_weights), then the jackknife
+            S = 0.0
+            for j in range(k):
+                z = logw_out[i, j] - mx
+                e = 0.0 if z < -500.0 else math.exp(z)
+                w_out[i, j] = e
+                S += e
+            q = 0.0
+            for j in range(k):
+                w_out[i, j] /= S
+                q += w_out[i, j] * w_out[i, j]
+            ess_out[i] = 1.0 / (q * k)
+            if jack:
+                S = 0.0
+                wmax = 0.0
+                for j in range(k):
+                    S += w_out[i, j]
+                    if w_out[i, j] > wmax:
+                        wmax = w_out[i, j]
+                if wmax > 0.5 * S:
+                    for j in range(k):
+                        w_out[i, j] /= S
+                else:
+                    A = 0.0
+                    for j in range(k):
+                        A += 1.0 / (S - w_out[i, j])
+                    for j in range(k):
+                        wj = w_out[i, j]
+                        w_out[i, j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
+            for j in range(k):
+                w = w_out[i, j]
+                tj = t_out[i, j]
+                u = tj * Gs[j]
+                sums_out[blk, 0] += w * tj
+                sums_out[blk, 1] += w * tj * tj
+                sums_out[blk, 2] += w * u
+                sums_out[blk, 3] += w * u * u
+
+
+@_jit
+def bin_step(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, pf_inv_dx, pf_n, hist_out, pf_out,
+             sums_out):  # pragma: no cover - compiled
+    """Pass 2 and the driver's residual histogram in one pass (``kernels.bin_step``).
+
+    Every candidate's four contacts F = t (c + s d) / 2 into the density grid (as
+    :func:`bin_contacts`, ``hist_out`` (BLOCKS, n_cells)) and, at f = F inv_scale, into the
+    residual's histogram of the even and the odd grains (``pf_out`` (BLOCKS, 2 (pf_n + 1)), bins
+    of 1 / pf_inv_dx, the last of each half the mass beyond); ``sums_out`` (BLOCKS, 4): sum w,
+    sum w^2 over contacts, sum W t and sum W t s over candidates (the mean loads).
+    """
+    n, k = s.shape
+    nb = hist_out.shape[0]
+    for blk in prange(nb):
+        lo, hi = _block(n, nb, blk)
+        for i in range(lo, hi):
+            half = (i % 2) * (pf_n + 1)
+            for j in range(k):
+                w = W[i, j]
+                sj = s[i, j]
+                tj = t[i, j]
+                for b in range(4):
+                    F = tj * (0.5 * (c[i, b] + sj * d[i, b]))
+                    f = F * inv_scale
+                    x = f * inv_dx
+                    if x > n_x:
+                        x = n_x
+                    hist_out[blk, int(x) + rows[i, b] * (n_x + 1)] += w
+                    y = f * pf_inv_dx
+                    if y > pf_n:
+                        y = pf_n
+                    pf_out[blk, int(y) + half] += w
+                sums_out[blk, 0] += 4.0 * w
+                sums_out[blk, 1] += 4.0 * w * w
+                sums_out[blk, 2] += w * tj
+                sums_out[blk, 3] += w * tj * sj

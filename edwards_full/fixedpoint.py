@@ -69,6 +69,9 @@ def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = N
     keeps the temporaries small (the full solver has 4 k contacts per grain).
     """
     n_bins = edges.size - 1
+    if sample.pf_halves is not None and sample.pf_halves.shape == (2, n_bins + 1) \
+            and np.array_equal(edges, residual_grid()):  # binned by the solver in its own pass
+        return _halves_to_laws(sample.pf_halves, edges)
     if chunk is None:  # about 4 MB of temporaries, as in the full solver's step
         chunk = max(1024, (1 << 19) // (4 * sample.k))
     hist = kernels.force_halves_histogram(sample, n_bins, 1.0 / (edges[1] - edges[0]), chunk)

@@ -39,6 +39,7 @@ from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density
 from .errors import (KBiasWarning, OversmoothingWarning, ProposalTailWarning, SceneError,
                      WeightDegeneracyWarning)
+from .fixedpoint import residual_grid
 from .population import GrainSample
 from .proposals import proposal_for
 from .scene import Scene, Symmetry
@@ -303,6 +304,10 @@ class FullSolver(Solver):
             rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
             self._grains = kernels.FixedGrains(st, self._width, self._theta_red, rows,
                                                np.ascontiguousarray(rows[:, 0, :]))
+        own_rows = type(self).normalise is FullSolver.normalise  # a subclass may normalise otherwise (tests)
+        params = self.proposal.fused_params(state) if self.control == "rescale" and own_rows else None
+        if params is not None:  # the default: one fused pass, counter-based draws (kernels.fused_candidates)
+            return self._fused_step(state, rng, params, estimate)
         # pass 1: candidates and their log weights (kernels.candidates_pass, draws by the proposal)
         s, t, G, logw = kernels.candidates_pass(self._grains, state, self.proposal, rng, k, self.chunk,
                                                 cfg.stratify, self.upsilon_power)
@@ -318,7 +323,6 @@ class FullSolver(Solver):
                 # k candidates per grain would need |lambda| far beyond what k draws resolve
                 lam = self._solve_anisotropy(lam, logw, w_x, w_y)
             tilt_log_weights(logw, lam, w_x, w_y)
-        own_rows = type(self).normalise is FullSolver.normalise  # a subclass may normalise otherwise (tests)
         weights = Weights.from_log(logw, jackknife=cfg.weights == "jackknife",
                                    normaliser=None if own_rows else self.normalise)
         W, ess = weights.w, weights.ess
@@ -344,12 +348,7 @@ class FullSolver(Solver):
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         kernels.bin_candidates(binner, self._grains, s, t, W, self.chunk)
         if cfg.density_path == "exact":  # reference path: scikit-learn on every contact (small n only)
-            Fc = (t[..., None] * st.ray(s)).ravel()
-            shape = (n, k, 4)
-            new_dens = estimate_density(Fc, np.broadcast_to(self._theta_red[:, None, :], shape).ravel(),
-                                        np.broadcast_to(W[..., None], shape).ravel(), self.symmetry,
-                                        grid=cfg.grid, bandwidth_factor=cfg.bandwidth_factor, path="exact",
-                                        scale=mean_F)
+            new_dens = self._exact_density(s, t, W, mean_F)
         else:
             new_dens = binner.finish(cfg.bandwidth_factor)
         if cfg.damping < 1.0:
@@ -358,6 +357,68 @@ class FullSolver(Solver):
         tm, um = float(mom[0]), float(mom[2])
         tv, uv = float(mom[1] - tm * tm), float(mom[3] - um * um)
         return FullState(new_dens, lam, tm, tv, um, uv), sample, diag
+
+    def _fused_step(self, state: FullState, rng: np.random.Generator, params: tuple,
+                    estimate: bool) -> tuple[FullState, GrainSample, dict]:
+        """:meth:`step` under a flat rescale with a proposal the fused pass covers.
+
+        Pass 1 and the weights in one pass per grain (:func:`kernels.fused_candidates`), the
+        candidates' random numbers from counter streams keyed by one draw of ``rng``, so they depend
+        on the candidate's index only; pass 2 bins the next density and the driver's residual
+        histogram and sums the mean loads in one pass (:func:`kernels.bin_step`).
+        """
+        cfg, st = self.config, self.statics
+        n, k = st.n, self.k_active
+        dens = state.density
+        key = int(rng.integers(0, 2 ** 63))
+        s, t, W, logw, ess, mom, bad = kernels.fused_candidates(
+            self._grains, dens, params, key, k, self.chunk, cfg.stratify, self.upsilon_power,
+            cfg.weights == "jackknife")
+        if bad:
+            raise FloatingPointError(f"{bad} non-finite log weights")
+        # the tail diagnostic from about 16 000 evenly strided grains (its top 1 % of 5 x 10^5 candidates)
+        sub = slice(0, None, max(1, n // 16_384))
+        G_sub = 0.5 * (st.c[sub].sum(axis=1)[:, None] + s[sub] * st.d[sub].sum(axis=1)[:, None])
+        diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()), ess_global=float(n / np.sum(1.0 / ess)),
+                    tail_log_weight_slope=_tail_slope(logw[sub], t[sub] * G_sub * (0.5 * dens.tail_slope
+                                                                                   / dens.scale)),
+                    tail_rate=float(dens.tail_slope), lambda_x=float(state.lam[0]), lambda_y=float(state.lam[1]),
+                    tilt_reached=float(self.tilt_reached))
+        if cfg.weights == "jackknife":
+            diag["negative_weight_fraction"] = float(np.count_nonzero(W < 0) / W.size)
+        self._last_bandwidth = dens.bandwidth[0]
+        self._check_weights(diag)
+        growth = float(mom[0] / self.target.sum())
+        t /= growth
+        mom = mom / [growth, growth ** 2, growth, growth ** 2]
+        diag["growth"] = growth
+        sample = GrainSample(st, s, t, W)
+        if not estimate:
+            return state, sample, diag
+        mean_F = float(mom[2] / 4)
+        binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
+        edges = residual_grid()
+        sample.pf_halves, wx, wy = kernels.bin_step(binner, self._grains, s, t, W, self.chunk, edges.size - 1,
+                                                    1.0 / (edges[1] - edges[0]))
+        sample.loads = (wx, wy)
+        if cfg.density_path == "exact":
+            new_dens = self._exact_density(s, t, W, mean_F)
+        else:
+            new_dens = binner.finish(cfg.bandwidth_factor)
+        if cfg.damping < 1.0:
+            new_dens = _mix(dens, new_dens, cfg.damping)
+        tm, um = float(mom[0]), float(mom[2])
+        tv, uv = float(mom[1] - tm * tm), float(mom[3] - um * um)
+        return FullState(new_dens, state.lam, tm, tv, um, uv), sample, diag
+
+    def _exact_density(self, s, t, W, mean_F) -> DensityEstimate:
+        """The reference path: scikit-learn on every contact (small n only)."""
+        cfg, st = self.config, self.statics
+        Fc = (t[..., None] * st.ray(s)).ravel()
+        shape = (st.n, s.shape[1], 4)
+        return estimate_density(Fc, np.broadcast_to(self._theta_red[:, None, :], shape).ravel(),
+                                np.broadcast_to(W[..., None], shape).ravel(), self.symmetry,
+                                grid=cfg.grid, bandwidth_factor=cfg.bandwidth_factor, path="exact", scale=mean_F)
 
     @staticmethod
     def normalise(logw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -38,7 +38,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "sort_order", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
+           "weighted_moments", "sort_order", "counter_uniform", "counter_gamma",
+           "fused_candidates", "bin_step", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -229,7 +230,8 @@ def candidates_pass(grains: FixedGrains, state, proposal: "Proposal", rng: np.ra
     st, dens = grains.statics, state.density
     n = st.n
     s, t, G, logw = (np.empty((n, k)) for _ in range(4))
-    fused = proposal.fused_params(state) if compiled() and not np.any(state.lam) else None
+    fused = (proposal.fused_params(state) if compiled() and not np.any(state.lam) and proposal.raw_draws_cover(state)
+             else None)
     if fused is not None:
         a1, b1, a2, b2, eps = fused
         consts = (b1, b2, a1, a2, float(np.log1p(-eps)), float(np.log(eps)), float(special.gammaln(a1)),
@@ -287,6 +289,184 @@ def bin_candidates(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, 
         if not np.all(np.isfinite(sums)):  # a NaN weight or force anywhere reaches these sums
             raise FloatingPointError("non-finite force or weight passed to the density estimate")
         binner.add_counts(hist.sum(axis=0), float(sums[:, 0].sum()), float(sums[:, 1].sum()))
+
+
+# -- the fused iteration: counter-based draws, pass 1 and the weights, pass 2 and the residual ----------
+_U64 = np.uint64
+
+
+def counter_uniform(key: int, ctr: np.ndarray) -> np.ndarray:
+    """Uniforms on (0, 1) at positions ``ctr`` (uint64 array) of the stream ``key``: SplitMix64's output.
+
+    The numpy twin of ``_kernels._u01``: z = key + ctr golden, two xor-shift-multiply rounds, the
+    top 53 bits.  A candidate's numbers depend on its index alone, not on chunks, blocks or threads.
+    """
+    with np.errstate(over="ignore"):
+        z = _U64(key) + ctr * _kernels.GOLDEN
+        z = (z ^ (z >> _U64(30))) * _kernels.MIX1
+        z = (z ^ (z >> _U64(27))) * _kernels.MIX2
+        z ^= z >> _U64(31)
+    return ((z >> _U64(11)).astype(np.float64) + 0.5) * _kernels.TWO_M53
+
+
+def counter_gamma(key: int, base: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Gamma(a, 1) draws from the streams at ``base`` (uint64, one per draw), as ``_kernels._gamma``.
+
+    Marsaglia & Tsang (2000) with Box-Muller normals, three stream positions per attempt from
+    base + 3, at most :data:`_kernels.GAMMA_ATTEMPTS` attempts (then the mode-like d; a probability
+    below 1e-25); a < 1 by the boost Gamma(a + 1) U^(1/a), U at base + 2.
+    """
+    a = np.broadcast_to(np.asarray(a, float), base.shape)
+    aa = np.where(a < 1.0, a + 1.0, a)
+    dd = aa - 1.0 / 3.0
+    cc = 1.0 / np.sqrt(9.0 * dd)
+    g = dd.copy()
+    todo = np.arange(base.size)
+    for att in range(_kernels.GAMMA_ATTEMPTS):
+        if todo.size == 0:
+            break
+        m = base[todo] + _U64(3 + 3 * att)
+        u1 = counter_uniform(key, m)
+        u2 = counter_uniform(key, m + _U64(1))
+        u3 = counter_uniform(key, m + _U64(2))
+        x = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
+        v = 1.0 + cc[todo] * x
+        pos = v > 0.0
+        v = np.where(pos, v, 1.0)
+        v3 = v * v * v  # as the kernel (a power would round differently)
+        d_t = dd[todo]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ok = pos & (np.log(u3) < 0.5 * x * x + d_t - d_t * v3 + d_t * np.log(v3))
+        g[todo[ok]] = d_t[ok] * v3[ok]
+        todo = todo[~ok]
+    small = a < 1.0
+    if np.any(small):
+        g[small] *= counter_uniform(key, base[small] + _U64(2)) ** (1.0 / a[small])
+    return g
+
+
+def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple, key: int, k: int, chunk: int,
+                     stratify: bool, power: float, jackknife: bool) -> tuple:
+    """Pass 1 and the weights of one iteration, the draws from per-candidate counter streams.
+
+    ``params`` (a1, b1, a2, b2, eps) of the mixture in u = t G (``Proposal.fused_params``);
+    ``key`` the iteration's stream key (one draw of the solver's Generator).  Per candidate
+    j of grain i, stream positions (i k + j) 64 + 0, 1, ...: s on the stable interval, the
+    component (heavy below eps), u from its Gamma law, t = u / G; log w as in
+    :func:`candidates_pass`; the weights normalised within the grain and jackknifed (``jackknife``).
+
+    Returns
+    -------
+    s, t, W, logw : ndarray, shape (n, k)
+    ess : ndarray, shape (n,)
+        Kish ESS fraction of each grain's normalised weights (before the jackknife).
+    moments : ndarray, shape (4,)
+        (sum W t, sum W t^2, sum W u, sum W u^2) / n, u = t G.
+    non_finite : int
+        Log weights that are not finite.
+    """
+    st = grains.statics
+    n = st.n
+    a1, b1, a2, b2, eps = (float(x) for x in params)
+    s, t, W, logw = (np.empty((n, k)) for _ in range(4))
+    ess = np.empty(n)
+    strata = k if stratify else 1
+    log1m_eps, log_eps = float(np.log1p(-eps)), float(np.log(eps))
+    lg1, lg2 = float(special.gammaln(a1)), float(special.gammaln(a2))
+    key = int(key)
+    if compiled():
+        sums = np.zeros((BLOCKS, 5))
+        _kernels.fused_candidates(_U64(key), st.s_lo, grains.width, st.c, st.d, grains.rows2, b1, b2, a1, a2, eps,
+                                  log1m_eps, log_eps, lg1, lg2, dens.log_cond_flat, dens.log_cond.shape[1],
+                                  1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
+                                  1.0 / dens.scale, float(np.log(dens.scale)), float(power), strata,
+                                  bool(jackknife), s, t, W, logw, ess, sums)
+        tot = sums.sum(axis=0)
+        return s, t, W, logw, ess, tot[:4] / n, int(tot[4])
+    from .weights import jackknife_weights, normalise_log_weights
+
+    stream = _U64(_kernels.STREAM)
+    mom = np.zeros(4)
+    bad = 0
+    for c0 in range(0, n, chunk):
+        sl = slice(c0, min(c0 + chunk, n))
+        m = sl.stop - sl.start
+        base = (np.arange(c0 * k, (c0 + m) * k, dtype=np.uint64) * stream).reshape(m, k)
+        r = counter_uniform(key, base)
+        heavy = counter_uniform(key, base + _U64(1)) < eps
+        u = counter_gamma(key, base.ravel(), np.where(heavy, a2, a1).ravel()).reshape(m, k)
+        u /= np.where(heavy, b2, b1)
+        u_pos = (np.arange(k)[None, :] % strata + r) / strata if strata > 1 else r
+        s_c = st.s_lo[sl, None] + u_pos * grains.width[sl, None]
+        g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])
+        G = g[..., 0] + g[..., 1] + g[..., 2] + g[..., 3]
+        lu = np.log(u)
+        l1 = log1m_eps + (a1 * np.log(b1) + (a1 - 1.0) * lu - b1 * u - lg1)
+        l2 = log_eps + (a2 * np.log(b2) + (a2 - 1.0) * lu - b2 * u - lg2)
+        lG = np.log(G)
+        logq = np.maximum(l1, l2) + np.log1p(np.exp(-np.abs(l1 - l2))) + lG
+        t_c = u / G
+        lp = dens.log_pdf_rows(t_c[..., None] * g, grains.rows[sl]).sum(axis=-1)
+        lw = power * lp + (_kernels.LOG_HALF + lu - lG) - logq
+        bad += int(np.sum(~np.isfinite(lw)))
+        w_c, ess[sl] = normalise_log_weights(lw.copy())
+        if jackknife:
+            w_c = jackknife_weights(w_c)
+        uu = t_c * G
+        mom += [np.sum(w_c * t_c), np.sum(w_c * t_c * t_c), np.sum(w_c * uu), np.sum(w_c * uu * uu)]
+        s[sl], t[sl], W[sl], logw[sl] = s_c, t_c, w_c, lw
+    return s, t, W, logw, ess, mom / n, bad
+
+
+def bin_step(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, t: np.ndarray, W: np.ndarray,
+             chunk: int, pf_n: int, pf_inv_dx: float) -> tuple[np.ndarray, float, float]:
+    """Pass 2 (:func:`bin_candidates`) and the driver's residual histogram in one pass.
+
+    Returns
+    -------
+    pf_halves : ndarray, shape (2, pf_n + 1)
+        Weighted histogram of f = F / ``binner.scale`` of the even and of the odd grains, bins of
+        1 / ``pf_inv_dx`` from 0, the last column the mass beyond (as :func:`force_halves_histogram`,
+        with the solver's <F>).
+    mean_w_x, mean_w_y : float
+        <w_x>, <w_y> per grain (``GrainSample.mean_loads``).
+    """
+    st = grains.statics
+    n = st.n
+    if not compiled():
+        bin_candidates(binner, grains, s, t, W, chunk)
+        pf = np.zeros((2, pf_n + 1))
+        swt = swts = 0.0
+        for c0 in range(0, n, chunk):
+            sl = slice(c0, min(c0 + chunk, n))
+            F = t[sl, :, None] * (0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :]))
+            y = np.minimum((F * (1.0 / binner.scale)) * pf_inv_dx, pf_n).astype(np.intp)
+            parity = (np.arange(sl.start, sl.stop) % 2)[:, None, None]
+            w = np.broadcast_to(W[sl, :, None], F.shape)
+            pf += np.bincount((y + parity * (pf_n + 1)).ravel(), weights=w.ravel(),
+                              minlength=2 * (pf_n + 1)).reshape(2, pf_n + 1)
+            wt = W[sl] * t[sl]
+            swt += float(np.sum(wt))
+            swts += float(np.sum(wt * s[sl]))
+        return pf, 0.5 * (swt + swts) / n, 0.5 * (swt - swts) / n
+    for c0 in range(0, n, chunk):  # the bandwidth rule's strided subsample (the first chunks)
+        if not binner.wants_spread:
+            break
+        sl = slice(c0, min(c0 + chunk, n))
+        F_c = t[sl, :, None] * (0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :]))
+        binner.add_spread(F_c, np.broadcast_to(W[sl, :, None], F_c.shape),
+                          np.broadcast_to(grains.theta_red[sl, None, :], F_c.shape))
+    rows = grains.rows2 if binner.n_th > 1 else np.zeros_like(grains.rows2)
+    hist = np.zeros((BLOCKS, binner.hist.size))
+    pf = np.zeros((BLOCKS, 2 * (pf_n + 1)))
+    sums = np.zeros((BLOCKS, 4))
+    _kernels.bin_step(s, t, W, st.c, st.d, rows, 1.0 / binner.scale, 1.0 / binner.x_edges[1], binner.grid.n_x,
+                      float(pf_inv_dx), int(pf_n), hist, pf, sums)
+    tot = sums.sum(axis=0)
+    if not np.all(np.isfinite(tot)):
+        raise FloatingPointError("non-finite force or weight passed to the density estimate")
+    binner.add_counts(hist.sum(axis=0), float(tot[0]), float(tot[1]))
+    return pf.sum(axis=0).reshape(2, pf_n + 1), 0.5 * (tot[2] + tot[3]) / n, 0.5 * (tot[2] - tot[3]) / n
 
 
 # -- the driver's residual -------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ and ``k`` candidate loads (s, t) with weights normalised *within the grain*
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -49,12 +49,20 @@ class GrainSample:
         Candidate loads (anisotropy and trace).
     weight : ndarray, shape (n, k)
         Weights normalised within each grain (rows sum to 1).
+    pf_halves : ndarray, shape (2, 161), optional
+        The driver's residual histogram (f = F/<F> on :func:`edwards_full.fixedpoint.residual_grid`,
+        even and odd grains, the last column the mass beyond), where the solver binned it in its own
+        pass over the contacts (the full solver's fused step); None: the driver bins it.
+    loads : (float, float), optional
+        :meth:`mean_loads`, where the solver summed them in that pass.
     """
 
     statics: GrainStatics
     s: np.ndarray
     t: np.ndarray
     weight: np.ndarray
+    pf_halves: np.ndarray | None = field(default=None, repr=False, compare=False)
+    loads: tuple[float, float] | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.s.ndim == 1:
@@ -90,6 +98,8 @@ class GrainSample:
 
     def mean_loads(self) -> tuple[float, float]:
         """<w_x>, <w_y> per grain (every grain counts once: its candidates' weights sum to 1)."""
+        if self.loads is not None:
+            return self.loads
         w = self.weight
         return float(np.sum(w * self.w_x) / self.n), float(np.sum(w * self.w_y) / self.n)
 

@@ -80,8 +80,13 @@ class Proposal:
         raise NotImplementedError
 
     def fused_params(self, state: "FullState") -> tuple[float, float, float, float, float] | None:
-        """Parameters of the compiled pass 1 for this state, or None where the numpy path must run."""
+        """(a1, b1, a2, b2, eps) of this state's law as a two-Gamma mixture in u = t G (the fused step,
+        :func:`edwards_full.kernels.fused_candidates`), or None where it is no such law."""
         return None
+
+    def raw_draws_cover(self, state: "FullState") -> bool:
+        """Whether :meth:`raw_draws` gives this state's draws (the compiled pass 1 under a tilt's path)."""
+        return False
 
 
 class RayGamma(Proposal):
@@ -100,6 +105,12 @@ class RayGamma(Proposal):
         shape = 2.0
         t = rng.gamma(shape, 1.0, size=G.shape) / rate
         return t, _log_gamma_pdf(t, shape, rate)
+
+    def fused_params(self, state):
+        """Gamma(2) in t at rate b G is Gamma(2, b) in u = t G: the fused pass's law in u, both
+        components the same (the mixture of a law with itself)."""
+        b = self.factor() * 0.5 * state.density.tail_slope / state.density.scale
+        return 2.0, b, 2.0, b, 0.5
 
 
 class LightTail(RayGamma):
@@ -158,9 +169,12 @@ class Mixture(Proposal):
         ug[heavy] = rng.gamma(a2, 1.0, int(heavy.sum()))
         return heavy, ug
 
+    def raw_draws_cover(self, state) -> bool:
+        return self.fitted(state)
+
     def fused_params(self, state):
         if not self.fitted(state):
-            return None
+            return RayGamma.fused_params(self, state)
         a1, b1, a2, b2 = self.params(state)
         return a1, b1, a2, b2, self.defensive
 

@@ -128,3 +128,61 @@ def test_compiled_quartered_fabric_is_bitwise_numpy(monkeypatch):
         monkeypatch.setattr(_kernels, "ENABLED", enabled)
         draws[enabled] = sample_fabric(Fabric(), 20_000, np.random.default_rng(4))
     assert np.array_equal(draws[True], draws[False])
+
+
+# -- the fused step's counter-based draws (no numba needed for the numpy half) -------------------------------
+def test_counter_streams_are_uniform_and_independent():
+    """Uniforms from the streams: KS against U(0, 1) at 10^5 draws (alpha 1e-3) and the lag-1 and
+    neighbouring-stream correlations within 4 / sqrt(m) (their SE is 1 / sqrt(m)).  A hash that
+    dropped the mixing (z = key + ctr golden alone) gives an arithmetic sequence: KS passes but
+    the neighbouring streams' correlation is far out, so the test fails."""
+    from scipy import stats
+
+    from edwards_full.kernels import counter_uniform
+
+    m = 100_000
+    ctr = np.arange(m, dtype=np.uint64) * np.uint64(64)
+    u = counter_uniform(12345, ctr)
+    assert np.all((u > 0) & (u < 1))
+    assert stats.kstest(u, "uniform").pvalue > 1e-3
+    v = counter_uniform(12345, ctr + np.uint64(1))  # the next position of every stream
+    for a, b in ((u[:-1], u[1:]), (u, v)):
+        assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(m)
+    assert not np.array_equal(u, counter_uniform(12346, ctr))  # another key, other numbers
+
+
+@pytest.mark.parametrize("a", [0.5, 2.0, 4.3])
+def test_counter_gamma_has_the_gamma_law(a):
+    """KS against scipy's Gamma(a) at 10^5 draws (alpha 1e-3); a shape off by 5 % fails (KS
+    distance ~0.02 against the 0.006 a 1e-3 test allows at this size)."""
+    from scipy import stats
+
+    from edwards_full.kernels import counter_gamma
+
+    base = np.arange(100_000, dtype=np.uint64) * np.uint64(64)
+    g = counter_gamma(777, base, np.full(base.size, a))
+    assert stats.kstest(g, stats.gamma(a).cdf).pvalue > 1e-3
+    assert stats.kstest(g, stats.gamma(1.05 * a).cdf).pvalue < 1e-3
+
+
+def test_fused_step_draws_match_compiled_bitwise_in_s(monkeypatch):
+    """The compiled fused pass draws the same numbers as its numpy twin: s (a uniform times the
+    width) to the bit, t to rounding; and a grain's draws do not depend on the chunk it is in."""
+    from edwards_full import kernels
+    from edwards_full.full import FullSolver
+
+    rng = np.random.default_rng(5)
+    st = solve_grains(sample_fabric(Fabric(), 3000, rng))
+    solver = FullSolver(Scene(), SolverConfig(method="full", n_grains=3000, k=8), st)
+    state = solver.initial_state("exponential", rng)
+    state, _, _ = solver.step(state, rng)
+    params = solver.proposal.fused_params(state)
+    out = {}
+    for enabled, chunk in ((True, 1024), (False, 1024), (False, 777)):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        out[enabled, chunk] = kernels.fused_candidates(solver._grains, state.density, params, 99, 8, chunk,
+                                                       False, 0.5, True)
+    a, b, c = out[True, 1024], out[False, 1024], out[False, 777]
+    assert np.array_equal(a[0], b[0]) and np.array_equal(b[0], c[0]) and np.array_equal(b[1], c[1])
+    np.testing.assert_allclose(a[1], b[1], rtol=1e-13)
+    np.testing.assert_allclose(a[2], b[2], rtol=1e-12, atol=1e-15)
