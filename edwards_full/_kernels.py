@@ -627,8 +627,9 @@ def _gamma(key, base, a):  # pragma: no cover - compiled
         if v <= 0.0:
             continue
         v = v * v * v
-        if math.log(u3) < 0.5 * x * x + dd - dd * v + dd * math.log(v):
-            g = dd * v
+        x2 = x * x
+        if u3 < 1.0 - 0.0331 * (x2 * x2) or math.log(u3) < 0.5 * x2 + dd - dd * v + dd * math.log(v):
+            g = dd * v  # the squeeze first: most draws accept without the two logs
             break
     if a < 1.0:
         g *= _u01(key, base + 2) ** (1.0 / a)

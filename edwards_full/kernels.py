@@ -312,7 +312,7 @@ def counter_uniform(key: int, ctr: np.ndarray) -> np.ndarray:
 def counter_gamma(key: int, base: np.ndarray, a: np.ndarray) -> np.ndarray:
     """Gamma(a, 1) draws from the streams at ``base`` (uint64, one per draw), as ``_kernels._gamma``.
 
-    Marsaglia & Tsang (2000) with Box-Muller normals, three stream positions per attempt from
+    Marsaglia & Tsang (2000) with its squeeze and Box-Muller normals, three stream positions per attempt from
     base + 3, at most :data:`_kernels.GAMMA_ATTEMPTS` attempts (then the mode-like d; a probability
     below 1e-25); a < 1 by the boost Gamma(a + 1) U^(1/a), U at base + 2.
     """
@@ -335,8 +335,10 @@ def counter_gamma(key: int, base: np.ndarray, a: np.ndarray) -> np.ndarray:
         v = np.where(pos, v, 1.0)
         v3 = v * v * v  # as the kernel (a power would round differently)
         d_t = dd[todo]
+        x2 = x * x
         with np.errstate(invalid="ignore", divide="ignore"):
-            ok = pos & (np.log(u3) < 0.5 * x * x + d_t - d_t * v3 + d_t * np.log(v3))
+            ok = pos & ((u3 < 1.0 - 0.0331 * (x2 * x2))  # the squeeze, then the exact test
+                        | (np.log(u3) < 0.5 * x2 + d_t - d_t * v3 + d_t * np.log(v3)))
         g[todo[ok]] = d_t[ok] * v3[ok]
         todo = todo[~ok]
     small = a < 1.0
