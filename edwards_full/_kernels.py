@@ -776,3 +776,33 @@ def bin_step(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, pf_inv_dx, pf_n, hist_
                 sums_out[blk, 1] += 4.0 * w * w
                 sums_out[blk, 2] += w * tj
                 sums_out[blk, 3] += w * tj * sj
+
+
+@_jit
+def msa_pool(key, X, Y, shared, nb, wx_out, wy_out, s_out, tsum_out):  # pragma: no cover - compiled
+    """The MSTE's pool of attempted loads from counter streams (``kernels.msa_pool``), unsorted.
+
+    Element p draws the contacts i_m = floor(u_m n) from the stream positions 4 p + m (m = 0..3):
+    w_x = X[i_0] + X[i_1]; w_y = Y[i_1] + Y[i_2] (method 2, ``shared``: contact i_1 in both
+    hemispheres) or Y[i_2] + Y[i_3] (method 1); s = (w_x - w_y) / (w_x + w_y).  ``nb`` fixed blocks.
+    """
+    m = s_out.size
+    n = X.size
+    for blk in prange(nb):
+        lo, hi = _block(m, nb, blk)
+        for p in range(lo, hi):
+            base = 4 * p
+            i0 = min(int(_u01(key, base) * n), n - 1)
+            i1 = min(int(_u01(key, base + 1) * n), n - 1)
+            i2 = min(int(_u01(key, base + 2) * n), n - 1)
+            wx = X[i0] + X[i1]
+            if shared:
+                wy = Y[i1] + Y[i2]
+            else:
+                i3 = min(int(_u01(key, base + 3) * n), n - 1)
+                wy = Y[i2] + Y[i3]
+            ts = wx + wy
+            wx_out[p] = wx
+            wy_out[p] = wy
+            tsum_out[p] = ts
+            s_out[p] = (wx - wy) / ts

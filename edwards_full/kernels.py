@@ -39,7 +39,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
            "weighted_moments", "sort_order", "counter_uniform", "counter_gamma",
-           "fused_candidates", "bin_step", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
+           "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -186,6 +186,31 @@ def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
         _kernels.sort_order(x, float(lo), float(hi), order, np.empty(x.size + 1, dtype=np.int64))
         return order
     return np.argsort(x)
+
+
+def msa_pool(X: np.ndarray, Y: np.ndarray, m: int, key: int, shared: bool) -> tuple[np.ndarray, ...]:
+    """The MSTE's ``m`` attempted loads from counter streams: (w_x, w_y, s, w_x + w_y), each (m,).
+
+    Element p draws its contacts floor(u n) from the stream positions 4 p, 4 p + 1, ... of ``key``
+    (:func:`counter_uniform`): w_x from two contacts' X, w_y from two others' Y (``shared``, method
+    2: the second contact of w_x is the first of w_y).  Compiled: one parallel pass in fixed
+    blocks; the draws depend on p only.
+    """
+    n = X.size
+    if compiled():
+        wx, wy, s, ts = (np.empty(m) for _ in range(4))
+        _kernels.msa_pool(_U64(int(key)), X, Y, bool(shared), BLOCKS, wx, wy, s, ts)
+        return wx, wy, s, ts
+    base = np.arange(m, dtype=np.uint64) * _U64(4)
+
+    def idx(j):
+        return np.minimum((counter_uniform(key, base + _U64(j)) * n).astype(np.intp), n - 1)
+
+    i1 = idx(1)
+    wx = X[idx(0)] + X[i1]
+    wy = Y[i1] + Y[idx(2)] if shared else Y[idx(2)] + Y[idx(3)]
+    ts = wx + wy
+    return wx, wy, (wx - wy) / ts, ts
 
 
 # -- the full solver's passes ----------------------------------------------------------------------------

@@ -155,16 +155,15 @@ class MSASolver(Solver):
         return estimate_density(F, sym.reduce(theta), w, sym, grid=self.config.grid)
 
     # -- the pool of attempted loads ------------------------------------------
-    def attempted_loads(self, state: MSAState, m: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-        """Draw ``m`` attempted loads (w_x, w_y) by method 1 or 2."""
-        n = state.X.size
-        i1, i2, i3 = rng.integers(0, n, size=(3, m))
-        w_x = state.X[i1] + state.X[i2]
-        if self.shared_contact:
-            w_y = state.Y[i2] + state.Y[i3]  # contact i2 sits in the quadrant both hemispheres share
-        else:
-            w_y = state.Y[i3] + state.Y[rng.integers(0, n, size=m)]
-        return w_x, w_y
+    def attempted_loads(self, state: MSAState, m: int,
+                        rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Draw ``m`` attempted loads by method 1 or 2: (w_x, w_y, s, w_x + w_y), each (m,).
+
+        The contacts come from counter streams keyed by one draw of ``rng``
+        (:func:`edwards_full.kernels.msa_pool`: one parallel pass, the same numbers on the numpy path).
+        """
+        key = int(rng.integers(0, 2 ** 63))
+        return kernels.msa_pool(state.X, state.Y, m, key, self.shared_contact)
 
     # -- one iteration -----------------------------------------------------------
     def step(self, state: MSAState, rng: np.random.Generator, *, estimate: bool = True,
@@ -175,11 +174,11 @@ class MSASolver(Solver):
         cfg = self.config
         n = cfg.n_grains
         m = cfg.pool_factor * n
-        w_x, w_y = self.attempted_loads(state, m, rng)
-        tsum = w_x + w_y
-        s_pool = (w_x - w_y) / tsum
+        w_x, w_y, s_pool, tsum = self.attempted_loads(state, m, rng)
         order = kernels.sort_order(s_pool, -1.0, 1.0)  # s = (w_x - w_y) / (w_x + w_y) lies in [-1, 1]
-        s_pool, w_x, w_y, tsum = s_pool[order], w_x[order], w_y[order], tsum[order]
+        s_pool, tsum = s_pool[order], tsum[order]
+        if self.control == "tilt":  # only the tilt reads the loads themselves
+            w_x, w_y = w_x[order], w_y[order]
         diag: dict = {}
         lam = state.lam
         q_log = None

@@ -186,3 +186,24 @@ def test_fused_step_draws_match_compiled_bitwise_in_s(monkeypatch):
     assert np.array_equal(a[0], b[0]) and np.array_equal(b[0], c[0]) and np.array_equal(b[1], c[1])
     np.testing.assert_allclose(a[1], b[1], rtol=1e-13)
     np.testing.assert_allclose(a[2], b[2], rtol=1e-12, atol=1e-15)
+
+
+def test_msa_pool_compiled_is_bitwise_numpy_and_method_2_shares_a_contact(monkeypatch):
+    """The MSTE's pool: the compiled pass draws the numpy twin's numbers to the bit.  Method 1
+    takes w_x and w_y from four independent contacts (correlation 0 within 4 / sqrt(m), its SE
+    1 / sqrt(m)); method 2 shares one, whose X and Y grow together with its F (correlation about
+    0.3 here): a pool that ignored ``shared`` fails one of the two."""
+    from edwards_full import kernels
+
+    rng = np.random.default_rng(8)
+    F, th = rng.exponential(1.0, 40_000), rng.uniform(0, 2 * np.pi, 40_000)
+    X, Y = np.abs(F * np.cos(th)), np.abs(F * np.sin(th))
+    m = 200_000
+    for shared in (False, True):
+        monkeypatch.setattr(_kernels, "ENABLED", True)
+        a = kernels.msa_pool(X, Y, m, 4242, shared)
+        monkeypatch.setattr(_kernels, "ENABLED", False)
+        b = kernels.msa_pool(X, Y, m, 4242, shared)
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+        r = np.corrcoef(a[0], a[1])[0, 1]
+        assert (r > 0.1) if shared else (abs(r) < 4 / np.sqrt(m))
