@@ -593,10 +593,8 @@ MIX1 = np.uint64(0xBF58476D1CE4E5B9)
 MIX2 = np.uint64(0x94D049BB133111EB)
 _S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
 TWO_M53 = 2.0 ** -53
-#: draws a candidate's stream holds: slot 0 places s, 1 picks the component, 2 boosts a shape < 1,
-#: then three per Marsaglia-Tsang attempt (:data:`GAMMA_ATTEMPTS` at most)
-STREAM = 64
-GAMMA_ATTEMPTS = 20
+#: draws a candidate's stream holds: slot 0 places s, 1 draws u from the table, 2 its tail
+STREAM = 4
 
 
 @_inline
@@ -609,55 +607,22 @@ def _u01(key, ctr):  # pragma: no cover - compiled
     return (float(z >> _S11) + 0.5) * TWO_M53
 
 
-@_inline
-def _gamma(key, base, a):  # pragma: no cover - compiled
-    """Gamma(a, 1) from the stream positions base + 2 ... (Marsaglia & Tsang 2000, Box-Muller normals;
-    a < 1 by the boost Gamma(a + 1) U^(1/a)); as ``kernels.counter_gamma``."""
-    aa = a + 1.0 if a < 1.0 else a
-    dd = aa - 1.0 / 3.0
-    cc = 1.0 / math.sqrt(9.0 * dd)
-    g = dd
-    for att in range(GAMMA_ATTEMPTS):
-        m = base + 3 + 3 * att
-        u1 = _u01(key, m)
-        u2 = _u01(key, m + 1)
-        u3 = _u01(key, m + 2)
-        x = math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
-        v = 1.0 + cc * x
-        if v <= 0.0:
-            continue
-        v = v * v * v
-        x2 = x * x
-        if u3 < 1.0 - 0.0331 * (x2 * x2) or math.log(u3) < 0.5 * x2 + dd - dd * v + dd * math.log(v):
-            g = dd * v  # the squeeze first: most draws accept without the two logs
-            break
-    if a < 1.0:
-        g *= _u01(key, base + 2) ** (1.0 / a)
-    return g
-
-
-@_inline
-def _logsumexp2(l1, l2):  # pragma: no cover - compiled
-    hi = max(l1, l2)
-    return hi + math.log1p(math.exp(-abs(l1 - l2)))
-
-
 @_jit
-def fused_candidates(key, s_lo, width, c, d, rows, b1, b2, a1, a2, eps, log1m_eps, log_eps, lgam_a1, lgam_a2,
-                     flat, n_x, inv_sdx, x_last, tail_slope, inv_scale, log_scale, power, strata, jack,
-                     s_out, t_out, w_out, logw_out, ess_out, sums_out):  # pragma: no cover - compiled
+def fused_candidates(key, s_lo, width, c, d, rows, knots, log_dens, b_tail, flat, n_x, inv_sdx, x_last,
+                     tail_slope, inv_scale, log_scale, power, strata, jack, s_out, t_out, w_out, logw_out, ess_out,
+                     sums_out):  # pragma: no cover - compiled
     """The full solver's pass 1 and its weights in one pass per grain (``kernels.fused_candidates``).
 
-    Per candidate j of grain i, from the stream positions (i k + j) :data:`STREAM` + ...: s on the
-    stable interval, the mixture component, u = t G from its Gamma law; the forces, the four log P
-    lookups and log w = power sum log P + log(t / 2) - log q(t | s).  Per grain: the weights
-    normalised, their Kish ESS fraction, the jackknife (``jack``).  Per fixed grain block
+    Per candidate j of grain i, from the stream positions (i k + j) :data:`STREAM` + 0, 1, 2: s on
+    the stable interval, u = t G from the tabulated law (``knots``, ``log_dens``, ``b_tail``:
+    :func:`edwards_full.proposals.tabulate_mixture`); the forces, the four log P lookups and
+    log w = power sum log P + log(t / 2) - log q(t | s), q(t | s) = q_u(t G) G.  Per grain: the
+    weights normalised, their Kish ESS fraction, the jackknife (``jack``).  Per fixed grain block
     ``sums_out`` (BLOCKS, 5): sum W t, W t^2, W u, W u^2 (u = t G), and the non-finite log weights.
     """
     n, k = s_out.shape
     nb = sums_out.shape[0]
-    la1b1 = a1 * math.log(b1)
-    la2b2 = a2 * math.log(b2)
+    n_seg = knots.size
     last = n_x - 1.000001
     for blk in prange(nb):
         lo_g, hi_g = _block(n, nb, blk)
@@ -675,24 +640,28 @@ def fused_candidates(key, s_lo, width, c, d, rows, b1, b2, a1, a2, eps, log1m_ep
                     s = lo_i + r * w_i
                 else:
                     s = lo_i + (((j % strata) + r) / strata) * w_i
-                heavy = _u01(key, base + 1) < eps
-                u = _gamma(key, base, a2 if heavy else a1) / (b2 if heavy else b1)
+                y = _u01(key, base + 1) * n_seg
+                seg = min(int(y), n_seg - 1)
+                if seg < n_seg - 1:
+                    u = knots[seg] + (y - seg) * (knots[seg + 1] - knots[seg])
+                    lq = log_dens[seg]
+                else:  # the exponential tail
+                    ex = -math.log(_u01(key, base + 2)) / b_tail
+                    u = knots[seg] + ex
+                    lq = log_dens[seg] - b_tail * ex
                 g0 = 0.5 * (c0 + s * d0)
                 g1 = 0.5 * (c1 + s * d1)
                 g2 = 0.5 * (c2 + s * d2)
                 g3 = 0.5 * (c3 + s * d3)
                 G = g0 + g1 + g2 + g3
                 lu = math.log(u)
-                l1 = log1m_eps + (la1b1 + (a1 - 1.0) * lu - b1 * u - lgam_a1)
-                l2 = log_eps + (la2b2 + (a2 - 1.0) * lu - b2 * u - lgam_a2)
                 lG = math.log(G)
-                logq = _logsumexp2(l1, l2) + lG
                 t = u / G
                 lp = (_log_p(t * g0, r0, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
                 lp += (_log_p(t * g1, r1, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
                 lp += (_log_p(t * g2, r2, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
                 lp += (_log_p(t * g3, r3, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
-                lw = power * lp + (LOG_HALF + lu - lG) - logq
+                lw = power * lp + (LOG_HALF + lu - lG) - (lq + lG)
                 if not math.isfinite(lw):
                     sums_out[blk, 4] += 1.0
                 s_out[i, j] = s

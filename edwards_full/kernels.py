@@ -38,7 +38,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "sort_order", "counter_uniform", "counter_gamma",
+           "weighted_moments", "sort_order", "counter_uniform",
            "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
@@ -334,53 +334,17 @@ def counter_uniform(key: int, ctr: np.ndarray) -> np.ndarray:
     return ((z >> _U64(11)).astype(np.float64) + 0.5) * _kernels.TWO_M53
 
 
-def counter_gamma(key: int, base: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Gamma(a, 1) draws from the streams at ``base`` (uint64, one per draw), as ``_kernels._gamma``.
-
-    Marsaglia & Tsang (2000) with its squeeze and Box-Muller normals, three stream positions per attempt from
-    base + 3, at most :data:`_kernels.GAMMA_ATTEMPTS` attempts (then the mode-like d; a probability
-    below 1e-25); a < 1 by the boost Gamma(a + 1) U^(1/a), U at base + 2.
-    """
-    a = np.broadcast_to(np.asarray(a, float), base.shape)
-    aa = np.where(a < 1.0, a + 1.0, a)
-    dd = aa - 1.0 / 3.0
-    cc = 1.0 / np.sqrt(9.0 * dd)
-    g = dd.copy()
-    todo = np.arange(base.size)
-    for att in range(_kernels.GAMMA_ATTEMPTS):
-        if todo.size == 0:
-            break
-        m = base[todo] + _U64(3 + 3 * att)
-        u1 = counter_uniform(key, m)
-        u2 = counter_uniform(key, m + _U64(1))
-        u3 = counter_uniform(key, m + _U64(2))
-        x = np.sqrt(-2.0 * np.log(u1)) * np.cos(2.0 * np.pi * u2)
-        v = 1.0 + cc[todo] * x
-        pos = v > 0.0
-        v = np.where(pos, v, 1.0)
-        v3 = v * v * v  # as the kernel (a power would round differently)
-        d_t = dd[todo]
-        x2 = x * x
-        with np.errstate(invalid="ignore", divide="ignore"):
-            ok = pos & ((u3 < 1.0 - 0.0331 * (x2 * x2))  # the squeeze, then the exact test
-                        | (np.log(u3) < 0.5 * x2 + d_t - d_t * v3 + d_t * np.log(v3)))
-        g[todo[ok]] = d_t[ok] * v3[ok]
-        todo = todo[~ok]
-    small = a < 1.0
-    if np.any(small):
-        g[small] *= counter_uniform(key, base[small] + _U64(2)) ** (1.0 / a[small])
-    return g
-
-
 def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple, key: int, k: int, chunk: int,
                      stratify: bool, power: float, jackknife: bool) -> tuple:
     """Pass 1 and the weights of one iteration, the draws from per-candidate counter streams.
 
-    ``params`` (a1, b1, a2, b2, eps) of the mixture in u = t G (``Proposal.fused_params``);
-    ``key`` the iteration's stream key (one draw of the solver's Generator).  Per candidate
-    j of grain i, stream positions (i k + j) 64 + 0, 1, ...: s on the stable interval, the
-    component (heavy below eps), u from its Gamma law, t = u / G; log w as in
-    :func:`candidates_pass`; the weights normalised within the grain and jackknifed (``jackknife``).
+    ``params`` (a1, b1, a2, b2, eps) of the mixture in u = t G (``Proposal.fused_params``), drawn
+    from its tabulation (:func:`edwards_full.proposals.tabulate_mixture`: segments of equal
+    probability, an exponential tail) whose density the weights use exactly; ``key`` the
+    iteration's stream key (one draw of the solver's Generator).  Per candidate j of grain i,
+    stream positions (i k + j) 4 + 0, 1, 2: s on the stable interval, u from the table (and its
+    tail), t = u / G; log w as in :func:`candidates_pass`; the weights normalised within the grain
+    and jackknifed (``jackknife``).
 
     Returns
     -------
@@ -392,27 +356,28 @@ def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple
     non_finite : int
         Log weights that are not finite.
     """
+    from .proposals import tabulate_mixture
+
     st = grains.statics
     n = st.n
-    a1, b1, a2, b2, eps = (float(x) for x in params)
+    knots, log_dens, b_tail = tabulate_mixture(*(float(x) for x in params))
     s, t, W, logw = (np.empty((n, k)) for _ in range(4))
     ess = np.empty(n)
     strata = k if stratify else 1
-    log1m_eps, log_eps = float(np.log1p(-eps)), float(np.log(eps))
-    lg1, lg2 = float(special.gammaln(a1)), float(special.gammaln(a2))
     key = int(key)
     if compiled():
         sums = np.zeros((BLOCKS, 5))
-        _kernels.fused_candidates(_U64(key), st.s_lo, grains.width, st.c, st.d, grains.rows2, b1, b2, a1, a2, eps,
-                                  log1m_eps, log_eps, lg1, lg2, dens.log_cond_flat, dens.log_cond.shape[1],
-                                  1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
-                                  1.0 / dens.scale, float(np.log(dens.scale)), float(power), strata,
-                                  bool(jackknife), s, t, W, logw, ess, sums)
+        _kernels.fused_candidates(_U64(key), st.s_lo, grains.width, st.c, st.d, grains.rows2, knots, log_dens,
+                                  b_tail, dens.log_cond_flat, dens.log_cond.shape[1], 1.0 / (dens.scale * dens.dx),
+                                  float(dens.x_centers[-1]), float(dens.tail_slope), 1.0 / dens.scale,
+                                  float(np.log(dens.scale)), float(power), strata, bool(jackknife),
+                                  s, t, W, logw, ess, sums)
         tot = sums.sum(axis=0)
         return s, t, W, logw, ess, tot[:4] / n, int(tot[4])
     from .weights import jackknife_weights, normalise_log_weights
 
     stream = _U64(_kernels.STREAM)
+    n_seg = knots.size
     mom = np.zeros(4)
     bad = 0
     for c0 in range(0, n, chunk):
@@ -420,21 +385,24 @@ def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple
         m = sl.stop - sl.start
         base = (np.arange(c0 * k, (c0 + m) * k, dtype=np.uint64) * stream).reshape(m, k)
         r = counter_uniform(key, base)
-        heavy = counter_uniform(key, base + _U64(1)) < eps
-        u = counter_gamma(key, base.ravel(), np.where(heavy, a2, a1).ravel()).reshape(m, k)
-        u /= np.where(heavy, b2, b1)
+        y = counter_uniform(key, base + _U64(1)) * n_seg
+        seg = np.minimum(y.astype(np.intp), n_seg - 1)
+        body = seg < n_seg - 1
+        sb = np.where(body, seg, 0)
+        u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
+        lq = log_dens[seg].copy()
+        if not np.all(body):  # the exponential tail
+            ex = -np.log(counter_uniform(key, base[~body] + _U64(2))) / b_tail
+            u[~body] = knots[-1] + ex
+            lq[~body] -= b_tail * ex
         u_pos = (np.arange(k)[None, :] % strata + r) / strata if strata > 1 else r
         s_c = st.s_lo[sl, None] + u_pos * grains.width[sl, None]
         g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])
         G = g[..., 0] + g[..., 1] + g[..., 2] + g[..., 3]
-        lu = np.log(u)
-        l1 = log1m_eps + (a1 * np.log(b1) + (a1 - 1.0) * lu - b1 * u - lg1)
-        l2 = log_eps + (a2 * np.log(b2) + (a2 - 1.0) * lu - b2 * u - lg2)
-        lG = np.log(G)
-        logq = np.maximum(l1, l2) + np.log1p(np.exp(-np.abs(l1 - l2))) + lG
+        lu, lG = np.log(u), np.log(G)
         t_c = u / G
         lp = dens.log_pdf_rows(t_c[..., None] * g, grains.rows[sl]).sum(axis=-1)
-        lw = power * lp + (_kernels.LOG_HALF + lu - lG) - logq
+        lw = power * lp + (_kernels.LOG_HALF + lu - lG) - (lq + lG)
         bad += int(np.sum(~np.isfinite(lw)))
         w_c, ess[sl] = normalise_log_weights(lw.copy())
         if jackknife:

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .full import FullState
 
 __all__ = ["Proposal", "RayGamma", "LightTail", "FittedGamma", "Mixture", "PROPOSALS", "proposal_for",
-           "draw_s_positions", "s_of_positions", "tilt_rate"]
+           "draw_s_positions", "s_of_positions", "tilt_rate", "tabulate_mixture", "TABLE_SEGMENTS"]
 
 
 # -- s: the position on the stable interval --------------------------------------------------------------
@@ -57,6 +57,50 @@ def tilt_rate(lam, s: np.ndarray, G: np.ndarray) -> np.ndarray:
 
 def _log_gamma_pdf(x, a, b):
     return a * np.log(b) + (a - 1.0) * np.log(x) - b * x - special.gammaln(a)
+
+
+# -- the fused step's tabulated law in u ---------------------------------------------------------------------
+#: segments of the tabulated proposal of the fused step (:func:`tabulate_mixture`)
+TABLE_SEGMENTS = 1024
+
+
+def tabulate_mixture(a1: float, b1: float, a2: float, b2: float, eps: float,
+                     m: int = TABLE_SEGMENTS) -> tuple[np.ndarray, np.ndarray, float]:
+    """The two-Gamma mixture in u, tabulated: the law the fused step draws u from, and its exact density.
+
+    ``m`` segments of probability 1/m each: segment i < m - 1 uniform on [knots[i], knots[i + 1]]
+    (knots at the mixture's quantiles i / m, found on a fine grid: their accuracy does not matter,
+    the law is defined by the knots used), the last an exponential tail of rate ``b2`` (the heavy
+    component's) beyond knots[-1], so the tail stays heavier than the target's.  A draw costs one
+    uniform and a table read, its log density a table read: no Gamma rejection loop and no
+    log-sum-exp per candidate.  Importance weights with this density are exact for this law, so the
+    fixed point is the same; the table follows the mixture to within its segments' curvature (ESS
+    alike).
+
+    Returns
+    -------
+    knots : ndarray, shape (m,)
+        knots[0] = 0, increasing.
+    log_density : ndarray, shape (m,)
+        log of the density on segment i (i < m - 1); the last entry its value at the tail's start.
+    b_tail : float
+    """
+    p = np.arange(m) / m
+    lo = min(special.gammaincinv(a1, 1e-9) / b1, special.gammaincinv(a2, 1e-9) / b2)
+    hi = max(special.gammaincinv(a1, 1 - 1e-12) / b1, special.gammaincinv(a2, 1 - 1e-12) / b2)
+    x = np.concatenate([[0.0], np.geomspace(lo, hi, 16_384)])
+    cdf = (1.0 - eps) * special.gammainc(a1, b1 * x) + eps * special.gammainc(a2, b2 * x)
+    knots = np.interp(p, cdf, x)
+    knots[0] = 0.0
+    width = np.diff(knots)
+    tiny = 1e-12 * float(knots[-1])
+    if np.any(width <= tiny):  # a flat stretch of the grid's cdf: keep the knots strictly increasing
+        width = np.maximum(width, tiny)
+        knots = np.concatenate([[0.0], np.cumsum(width)])
+    log_density = np.empty(m)
+    log_density[:-1] = -np.log(m) - np.log(width)
+    log_density[-1] = -np.log(m) + np.log(b2)
+    return knots, log_density, float(b2)
 
 
 # -- the proposals of t ------------------------------------------------------------------------------------

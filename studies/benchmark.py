@@ -11,6 +11,15 @@ timed.  Reports, for each method: seconds from the call of ``solve`` to the iter
 where convergence was declared, seconds per iteration, and the final
 residual and noise floor; and the full / msa-1 ratio measured in this run.
 Speed is measured here, never asserted in tests.
+
+Beside the wall seconds, the process's CPU seconds (every thread, numba's included): on a shared
+machine wall time moves with the others' load, CPU time much less.  And the fixed point: each
+solution held against ``--baseline`` (``data/fixed_point_baseline.json``, written by
+``python -m studies.fixed_point``: 4 seeds at 250 000 grains of the code before the speed work,
+issue 16) by :func:`studies.fixed_point.compare`: L1 of P_f to the baseline's mean beside the
+baseline's seed-to-mean L1, and P_f(0), the tail decay, the power law, <F> and lambda in units of
+their standard errors (``z_...``).  The time to an L1 <= 1e-3 against that mean (10^6 grains in
+all) is the total time with pooling of a run whose L1 is below it.
 """
 from __future__ import annotations
 
@@ -24,14 +33,16 @@ import numpy as np
 
 from edwards_full import Scene, SolverConfig, _kernels, solve
 
+from . import fixed_point
+
 
 def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     before = _kernels.ENABLED
     _kernels.ENABLED = kernels and before  # EDWARDS_FULL_NUMBA=0 (or no numba) keeps them off
     try:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
-        total = time.perf_counter() - t0
+        total, cpu = time.perf_counter() - t0, time.process_time() - c0
     finally:
         _kernels.ENABLED = before
     h = sol.result.history
@@ -42,8 +53,9 @@ def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
     return {"method": method, "n_grains": n, **kw, "converged": sol.converged, "iterations": int(it + 1),
             "seconds_to_convergence": float(wall[it]), "seconds_per_iteration": per_it,
-            "seconds_total_with_pooling": total, "final_residual": float(h["residual"][it]),
-            "noise_floor": float(h["noise_floor"][it])}
+            "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
+            "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
+            "_record": fixed_point.record(sol, total)}
 
 
 def main(argv=None) -> int:
@@ -56,6 +68,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-burn-in", action="store_true", dest="no_burn_in",
                     help="also time the full solver without the coarse burn-in (burn_in_k = 0)")
     ap.add_argument("--jsonl", default=None, help="append the rows to this file")
+    ap.add_argument("--baseline", default="data/fixed_point_baseline.json",
+                    help="the fixed point to hold the solutions against ('' for none)")
     args = ap.parse_args(argv)
     with warnings.catch_warnings():  # warm-up: compile the kernels (cached afterwards) outside the timing
         warnings.simplefilter("ignore")
@@ -78,6 +92,8 @@ def main(argv=None) -> int:
     hit = np.nonzero((r <= target) & (rl <= 1.5 * target) & (cand == args.k))[0]
     t_eq = float(wall[hit[0]]) if hit.size else float("nan")
     summary = {"full_over_msa1_time_ratio_to_own_convergence": ratio,
+               "full_over_msa1_cpu_ratio_total": rows[2]["cpu_seconds_total_with_pooling"]
+               / rows[0]["cpu_seconds_total_with_pooling"],
                "msa1_final_residual": target, "full_seconds_to_that_residual": t_eq,
                "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}
     for extra in rows[3:]:  # the variants against the default full solve, same run
@@ -85,7 +101,20 @@ def main(argv=None) -> int:
                "no_burn_in" if extra.get("burn_in_k") == 0 else "numpy")
         summary[f"full_{tag}_over_default_time_ratio"] = (extra["seconds_to_convergence"]
                                                           / rows[2]["seconds_to_convergence"])
-    lines = [json.dumps(r) for r in rows + [summary]]
+    base = fixed_point.load(args.baseline) if args.baseline else None
+    checks = []
+    for r in rows:
+        rec = r.pop("_record")
+        if base is not None and r["method"] in base["methods"] and r["n_grains"] == base["n_grains"]:
+            c = fixed_point.compare(rec, base, r["method"])
+            c["variant"] = {k: r[k] for k in ("accelerate", "burn_in_k", "kernels") if k in r}
+            checks.append(c)
+    full = next((c for c in checks if c["method"] == "full" and not c["variant"].get("burn_in_k") == 0), None)
+    if full is not None:
+        ok = full["L1_to_baseline_mean"] <= 1e-3
+        summary["full_L1_to_baseline_mean"] = full["L1_to_baseline_mean"]
+        summary["full_seconds_to_L1_1e-3"] = rows[2]["seconds_total_with_pooling"] if ok else float("nan")
+    lines = [json.dumps(r) for r in rows + [summary] + [{"fixed_point_vs_baseline": c} for c in checks]]
     print("\n".join(lines))
     if args.jsonl:
         with open(args.jsonl, "a") as fh:

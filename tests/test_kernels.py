@@ -151,18 +151,40 @@ def test_counter_streams_are_uniform_and_independent():
     assert not np.array_equal(u, counter_uniform(12346, ctr))  # another key, other numbers
 
 
-@pytest.mark.parametrize("a", [0.5, 2.0, 4.3])
-def test_counter_gamma_has_the_gamma_law(a):
-    """KS against scipy's Gamma(a) at 10^5 draws (alpha 1e-3); a shape off by 5 % fails (KS
-    distance ~0.02 against the 0.006 a 1e-3 test allows at this size)."""
+@pytest.mark.parametrize("a1", [1.3, 4.0])
+def test_the_tabulated_mixture_is_the_mixture_and_its_density_is_exact(a1):
+    """The fused step's law in u: its draws (numpy twin of the kernel's table read) against the
+    mixture by KS at 10^5 (alpha 1e-3; 1024 segments follow the mixture to ~1e-4 in the cdf), its
+    table density against the draws' histogram (every segment group of 1 % probability within
+    4 SE), and the table's density against the mixture's pdf within 2 % over the body (the
+    segments' curvature).  A table whose density was off by a factor (a wrong log m, say) fails
+    the histogram check."""
     from scipy import stats
 
-    from edwards_full.kernels import counter_gamma
+    from edwards_full.kernels import counter_uniform
+    from edwards_full.proposals import tabulate_mixture
 
-    base = np.arange(100_000, dtype=np.uint64) * np.uint64(64)
-    g = counter_gamma(777, base, np.full(base.size, a))
-    assert stats.kstest(g, stats.gamma(a).cdf).pvalue > 1e-3
-    assert stats.kstest(g, stats.gamma(1.05 * a).cdf).pvalue < 1e-3
+    a2, b1, b2, eps = 2.0, a1 / 1.5, 0.6, 0.15
+    knots, logd, bt = tabulate_mixture(a1, b1, a2, b2, eps)
+    m = knots.size
+    mix = lambda x: (1 - eps) * stats.gamma(a1, scale=1 / b1).cdf(x) + eps * stats.gamma(a2, scale=1 / b2).cdf(x)
+    base = np.arange(100_000, dtype=np.uint64) * np.uint64(4)
+    y = counter_uniform(11, base + np.uint64(1)) * m
+    seg = np.minimum(y.astype(np.intp), m - 1)
+    body = seg < m - 1
+    sb = np.where(body, seg, 0)
+    u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
+    u[~body] = knots[-1] - np.log(counter_uniform(11, base[~body] + np.uint64(2))) / bt
+    assert stats.kstest(u, mix).pvalue > 1e-3
+    # the table's density integrates to its segments' probabilities: the draws' counts agree
+    edges = knots[::10]
+    counts = np.histogram(u, edges)[0] / u.size
+    expect = np.array([np.sum(np.exp(logd[i:i + 10]) * np.diff(knots[i:i + 11])) for i in range(0, m - 10, 10)])
+    assert np.all(np.abs(counts - expect[:counts.size]) < 4 * np.sqrt(expect[:counts.size] / u.size))
+    mid = 0.5 * (knots[1:] + knots[:-1])
+    pdf = (1 - eps) * stats.gamma(a1, scale=1 / b1).pdf(mid) + eps * stats.gamma(a2, scale=1 / b2).pdf(mid)
+    core = slice(m // 20, m - m // 20)
+    assert np.allclose(np.exp(logd[:-1])[core], pdf[core], rtol=0.02)
 
 
 def test_fused_step_draws_match_compiled_bitwise_in_s(monkeypatch):
