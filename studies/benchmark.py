@@ -101,7 +101,11 @@ def main(argv=None) -> int:
                "no_burn_in" if extra.get("burn_in_k") == 0 else "numpy")
         summary[f"full_{tag}_over_default_time_ratio"] = (extra["seconds_to_convergence"]
                                                           / rows[2]["seconds_to_convergence"])
-    base = fixed_point.load(args.baseline) if args.baseline else None
+    try:
+        base = fixed_point.load(args.baseline) if args.baseline else None
+    except FileNotFoundError:
+        print(f"no baseline {args.baseline}: the fixed point is not compared", file=sys.stderr)
+        base = None
     checks = []
     for r in rows:
         rec = r.pop("_record")
