@@ -4,9 +4,13 @@ The full solver's iteration touches 4 k contacts per grain twice: once to
 weigh the candidates (forces, proposal density, log P lookups), once to bin
 the weighted contacts into the next density.  In numpy each of those steps
 is a pass over a (chunk, k, 4) temporary; numba fuses them into one pass per
-grain and spreads the grains over the cores.  The random numbers are still
-drawn by the solver's numpy ``Generator`` in the same order, so a run with and
-without the kernels is the same computation, equal to rounding (tested).
+grain and spreads the grains over the cores.  The fused step (the default:
+:func:`fused_candidates`, :func:`bin_step`) and the MSTE's pool (:func:`msa_pool`)
+draw their random numbers in the kernel from counter streams (:func:`_u01`,
+SplitMix64 of a key drawn by the solver's numpy ``Generator`` plus the draw's
+index), which the numpy twins in :mod:`edwards_full.kernels` reproduce; the other
+kernels take draws made by the Generator in the same order as numpy.  Either way a
+run with and without the kernels is the same computation, equal to rounding (tested).
 
 Histograms are summed in a fixed number of grain blocks (:data:`BLOCKS`),
 whatever the number of threads, so results do not depend on it.

@@ -4,8 +4,10 @@ Every compiled kernel (numba, :mod:`edwards_full._kernels`; optional: ``pip inst
 'edwards_full[fast]'``, ``EDWARDS_FULL_NUMBA=0`` turns it off) is called from here only, beside
 its numpy twin, with one description of their shared inputs; the modules that need a kernel call
 the function here and never ask which path runs.  :func:`compiled` is the one switch.  Both
-paths draw the same random numbers in the same order (the draws are made by the caller, or by
-:mod:`edwards_full.proposals`) and evaluate the same formulas, so they agree to rounding
+paths draw the same random numbers (made by the caller or by :mod:`edwards_full.proposals` in the
+same order, or, in the fused step and the MSTE's pool, from counter streams that both paths compute:
+:func:`counter_uniform`, so a draw depends on its index alone, not on chunks, blocks or threads)
+and evaluate the same formulas, so they agree to rounding
 (tests/test_kernels.py, tests/test_sampling.py: relative 1e-12); the compiled block sums run in
 :data:`BLOCKS` fixed grain blocks, so their results do not depend on the number of threads.
 
@@ -14,8 +16,11 @@ What is here:
 - grains: :func:`grain_statics`, :func:`steric_mask`, :func:`quartered_angles`, :func:`reduce_angles`;
 - weights: :func:`normalise_rows`, :func:`jackknife_rows`, :func:`weighted_moments`;
 - the full solver's two passes over its n x k candidates (numerics owned by the performance work,
-  issue 16): :func:`candidates_pass` (pass 1: draws, forces, log weights) and
-  :func:`bin_candidates` (pass 2: the weighted contacts into the next density's histogram);
+  issue 16): the fused step :func:`fused_candidates` (draws, forces, log weights, weights,
+  moments) and :func:`bin_step` (the next density's histogram, the driver's residual histogram,
+  the mean loads), the default under a flat rescale; otherwise (a tilt) :func:`candidates_pass`
+  (pass 1: draws, forces, log weights) and :func:`bin_candidates` (pass 2);
+- the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
 - the driver's residual: :func:`force_halves_histogram`;
 - the sampler's statistics: :func:`compiled_twin` pairs each with its compiled pass.
 """

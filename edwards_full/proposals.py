@@ -9,9 +9,11 @@ exp(-kappa t G / 2), G = sum_beta g_beta, kappa the current tail rate; a proposa
 heavier than that keeps the weights bounded.
 
 A proposal is one class with ``draw(state, G, rng, tilt) -> (t, log q)`` plus one registry entry.
-One that the compiled pass 1 covers also gives its raw draws and parameters
-(:meth:`Mixture.raw_draws`, :meth:`Mixture.fused_params`): the numpy path transforms the same
-raw draws, so both paths draw the same numbers in the same order.
+A law in u = t G that is a two-Gamma mixture gives its parameters (:meth:`Proposal.fused_params`):
+the fused step (the default under a flat rescale) draws u from its tabulation
+(:func:`tabulate_mixture`) with counter streams and weighs with the table's exact density.  Under
+a tilt, the numpy path draws from the Generator; the compiled pass 1 there takes the same raw draws
+(:meth:`Mixture.raw_draws`), so both paths draw the same numbers in the same order.
 """
 from __future__ import annotations
 
