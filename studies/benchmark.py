@@ -70,6 +70,8 @@ def main(argv=None) -> int:
     ap.add_argument("--jsonl", default=None, help="append the rows to this file")
     ap.add_argument("--baseline", default="data/fixed_point_baseline.json",
                     help="the fixed point to hold the solutions against ('' for none)")
+    ap.add_argument("--records", default=None,
+                    help="write each solution's fixed-point record (P_f, scalars) here, as JSON, to compare later")
     args = ap.parse_args(argv)
     with warnings.catch_warnings():  # warm-up: compile the kernels (cached afterwards) outside the timing
         warnings.simplefilter("ignore")
@@ -106,9 +108,11 @@ def main(argv=None) -> int:
     except FileNotFoundError:
         print(f"no baseline {args.baseline}: the fixed point is not compared", file=sys.stderr)
         base = None
-    checks = []
+    checks, records = [], []
     for r in rows:
         rec = r.pop("_record")
+        records.append({"method": r["method"], **{k: r[k] for k in ("accelerate", "burn_in_k", "kernels") if k in r},
+                        **rec})
         if base is not None and r["method"] in base["methods"] and r["n_grains"] == base["n_grains"]:
             c = fixed_point.compare(rec, base, r["method"])
             c["variant"] = {k: r[k] for k in ("accelerate", "burn_in_k", "kernels") if k in r}
@@ -118,6 +122,9 @@ def main(argv=None) -> int:
         ok = full["L1_to_baseline_mean"] <= 1e-3
         summary["full_L1_to_baseline_mean"] = full["L1_to_baseline_mean"]
         summary["full_seconds_to_L1_1e-3"] = rows[2]["seconds_total_with_pooling"] if ok else float("nan")
+    if args.records:
+        with open(args.records, "w") as fh:
+            json.dump(records, fh)
     lines = [json.dumps(r) for r in rows + [summary] + [{"fixed_point_vs_baseline": c} for c in checks]]
     print("\n".join(lines))
     if args.jsonl:

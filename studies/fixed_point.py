@@ -107,7 +107,17 @@ def main(argv=None) -> int:
     ap.add_argument("--methods", default="full,msa-1,msa-2")
     ap.add_argument("--out", default="data/fixed_point_baseline.json")
     ap.add_argument("--against", default=None, help="compare with this baseline instead of writing one")
+    ap.add_argument("--records", default=None,
+                    help="compare the records in this file (studies.benchmark --records) with --against; no solving")
     args = ap.parse_args(argv)
+    if args.records:
+        base = load(args.against or args.out)
+        recs = json.loads(Path(args.records).read_text())
+        for m in dict.fromkeys(r["method"] for r in recs):
+            mine = [r for r in recs if r["method"] == m and r.get("burn_in_k", 8) != 0]
+            if m in base["methods"] and mine:
+                print(json.dumps(compare(mine, base, m)))
+        return 0
     seeds = [int(s) for s in args.seeds.split(",")]
     res = run(args.methods.split(","), args.grains, seeds, args.k)
     import subprocess
