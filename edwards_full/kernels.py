@@ -4,8 +4,10 @@ Every compiled kernel (numba, :mod:`edwards_full._kernels`; optional: ``pip inst
 'edwards_full[fast]'``, ``EDWARDS_FULL_NUMBA=0`` turns it off) is called from here only, beside
 its numpy twin, with one description of their shared inputs; the modules that need a kernel call
 the function here and never ask which path runs.  :func:`compiled` is the one switch.  Both
-paths draw the same random numbers in the same order (the draws are made by the caller, or by
-:mod:`edwards_full.proposals`) and evaluate the same formulas, so they agree to rounding
+paths draw the same random numbers (made by the caller or by :mod:`edwards_full.proposals` in the
+same order, or, in the fused step and the MSTE's pool, from counter streams that both paths compute:
+:func:`counter_uniform`, so a draw depends on its index alone, not on chunks, blocks or threads)
+and evaluate the same formulas, so they agree to rounding
 (tests/test_kernels.py, tests/test_sampling.py: relative 1e-12); the compiled block sums run in
 :data:`BLOCKS` fixed grain blocks, so their results do not depend on the number of threads.
 
@@ -14,8 +16,11 @@ What is here:
 - grains: :func:`grain_statics`, :func:`steric_mask`, :func:`quartered_angles`, :func:`reduce_angles`;
 - weights: :func:`normalise_rows`, :func:`jackknife_rows`, :func:`weighted_moments`;
 - the full solver's two passes over its n x k candidates (numerics owned by the performance work,
-  issue 16): :func:`candidates_pass` (pass 1: draws, forces, log weights) and
-  :func:`bin_candidates` (pass 2: the weighted contacts into the next density's histogram);
+  issue 16): the fused step :func:`fused_candidates` (draws, forces, log weights, weights,
+  moments) and :func:`bin_step` (the next density's histogram, the driver's residual histogram,
+  the mean loads), the default under a flat rescale; otherwise (a tilt) :func:`candidates_pass`
+  (pass 1: draws, forces, log weights) and :func:`bin_candidates` (pass 2);
+- the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
 - the driver's residual: :func:`force_halves_histogram`;
 - the sampler's statistics: :func:`compiled_twin` pairs each with its compiled pass.
 """
@@ -39,7 +44,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
+           "weighted_moments", "sort_order", "counter_uniform",
+           "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -201,6 +207,46 @@ def weighted_moments(W: np.ndarray, t: np.ndarray, G: np.ndarray) -> np.ndarray:
     return np.array([np.sum(W * t), np.sum(W * t * t), np.sum(W * u), np.sum(W * u * u)]) / n
 
 
+def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Indices that sort ``x`` (values within [lo, hi]) ascending, as ``np.argsort(x)``.
+
+    Compiled: one bucket pass (O(m)); equal values may come in another order than argsort's,
+    which changes nothing where equal keys carry equal data (the MSTE's pool: a tie is the same
+    contacts drawn twice).
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    if compiled() and x.size > 1:
+        order = np.empty(x.size, dtype=np.intp)
+        _kernels.sort_order(x, float(lo), float(hi), order, np.empty(x.size + 1, dtype=np.int64))
+        return order
+    return np.argsort(x)
+
+
+def msa_pool(X: np.ndarray, Y: np.ndarray, m: int, key: int, shared: bool) -> tuple[np.ndarray, ...]:
+    """The MSTE's ``m`` attempted loads from counter streams: (w_x, w_y, s, w_x + w_y), each (m,).
+
+    Element p draws its contacts floor(u n) from the stream positions 4 p, 4 p + 1, ... of ``key``
+    (:func:`counter_uniform`): w_x from two contacts' X, w_y from two others' Y (``shared``, method
+    2: the second contact of w_x is the first of w_y).  Compiled: one parallel pass in fixed
+    blocks; the draws depend on p only.
+    """
+    n = X.size
+    if compiled():
+        wx, wy, s, ts = (np.empty(m) for _ in range(4))
+        _kernels.msa_pool(_U64(int(key)), X, Y, bool(shared), BLOCKS, wx, wy, s, ts)
+        return wx, wy, s, ts
+    base = np.arange(m, dtype=np.uint64) * _U64(4)
+
+    def idx(j):
+        return np.minimum((counter_uniform(key, base + _U64(j)) * n).astype(np.intp), n - 1)
+
+    i1 = idx(1)
+    wx = X[idx(0)] + X[i1]
+    wy = Y[i1] + Y[idx(2)] if shared else Y[idx(2)] + Y[idx(3)]
+    ts = wx + wy
+    return wx, wy, (wx - wy) / ts, ts
+
+
 # -- the full solver's passes ----------------------------------------------------------------------------
 @dataclass(frozen=True)
 class FixedGrains:
@@ -243,7 +289,8 @@ def candidates_pass(grains: FixedGrains, state, proposal: "Proposal", rng: np.ra
     st, dens = grains.statics, state.density
     n = st.n
     s, t, G, logw = (np.empty((n, k)) for _ in range(4))
-    fused = proposal.fused_params(state) if compiled() and not np.any(state.lam) else None
+    fused = (proposal.fused_params(state) if compiled() and not np.any(state.lam) and proposal.raw_draws_cover(state)
+             else None)
     if fused is not None:
         a1, b1, a2, b2, eps = fused
         consts = (b1, b2, a1, a2, float(np.log1p(-eps)), float(np.log(eps)), float(special.gammaln(a1)),
@@ -301,6 +348,154 @@ def bin_candidates(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, 
         if not np.all(np.isfinite(sums)):  # a NaN weight or force anywhere reaches these sums
             raise FloatingPointError("non-finite force or weight passed to the density estimate")
         binner.add_counts(hist.sum(axis=0), float(sums[:, 0].sum()), float(sums[:, 1].sum()))
+
+
+# -- the fused iteration: counter-based draws, pass 1 and the weights, pass 2 and the residual ----------
+_U64 = np.uint64
+
+
+def counter_uniform(key: int, ctr: np.ndarray) -> np.ndarray:
+    """Uniforms on (0, 1) at positions ``ctr`` (uint64 array) of the stream ``key``: SplitMix64's output.
+
+    The numpy twin of ``_kernels._u01``: z = key + ctr golden, two xor-shift-multiply rounds, the
+    top 53 bits.  A candidate's numbers depend on its index alone, not on chunks, blocks or threads.
+    """
+    with np.errstate(over="ignore"):
+        z = _U64(key) + ctr * _kernels.GOLDEN
+        z = (z ^ (z >> _U64(30))) * _kernels.MIX1
+        z = (z ^ (z >> _U64(27))) * _kernels.MIX2
+        z ^= z >> _U64(31)
+    return ((z >> _U64(11)).astype(np.float64) + 0.5) * _kernels.TWO_M53
+
+
+def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple, key: int, k: int, chunk: int,
+                     stratify: bool, power: float, jackknife: bool) -> tuple:
+    """Pass 1 and the weights of one iteration, the draws from per-candidate counter streams.
+
+    ``params`` (a1, b1, a2, b2, eps) of the mixture in u = t G (``Proposal.fused_params``), drawn
+    from its tabulation (:func:`edwards_full.proposals.tabulate_mixture`: segments of equal
+    probability, an exponential tail) whose density the weights use exactly; ``key`` the
+    iteration's stream key (one draw of the solver's Generator).  Per candidate j of grain i,
+    stream positions (i k + j) 4 + 0, 1, 2: s on the stable interval, u from the table (and its
+    tail), t = u / G; log w as in :func:`candidates_pass`; the weights normalised within the grain
+    and jackknifed (``jackknife``).
+
+    Returns
+    -------
+    s, t, W, logw : ndarray, shape (n, k)
+    ess : ndarray, shape (n,)
+        Kish ESS fraction of each grain's normalised weights (before the jackknife).
+    moments : ndarray, shape (4,)
+        (sum W t, sum W t^2, sum W u, sum W u^2) / n, u = t G.
+    non_finite : int
+        Log weights that are not finite.
+    """
+    from .proposals import tabulate_mixture
+
+    st = grains.statics
+    n = st.n
+    knots, log_dens, b_tail = tabulate_mixture(*(float(x) for x in params))
+    s, t, W, logw = (np.empty((n, k)) for _ in range(4))
+    ess = np.empty(n)
+    strata = k if stratify else 1
+    key = int(key)
+    if compiled():
+        sums = np.zeros((BLOCKS, 5))
+        _kernels.fused_candidates(_U64(key), st.s_lo, grains.width, st.c, st.d, grains.rows2, knots, log_dens,
+                                  b_tail, dens.log_cond_flat, dens.log_cond.shape[1], 1.0 / (dens.scale * dens.dx),
+                                  float(dens.x_centers[-1]), float(dens.tail_slope), 1.0 / dens.scale,
+                                  float(np.log(dens.scale)), float(power), strata, bool(jackknife),
+                                  s, t, W, logw, ess, sums)
+        tot = sums.sum(axis=0)
+        return s, t, W, logw, ess, tot[:4] / n, int(tot[4])
+    from .weights import jackknife_weights, normalise_log_weights
+
+    stream = _U64(_kernels.STREAM)
+    n_seg = knots.size
+    mom = np.zeros(4)
+    bad = 0
+    for c0 in range(0, n, chunk):
+        sl = slice(c0, min(c0 + chunk, n))
+        m = sl.stop - sl.start
+        base = (np.arange(c0 * k, (c0 + m) * k, dtype=np.uint64) * stream).reshape(m, k)
+        r = counter_uniform(key, base)
+        y = counter_uniform(key, base + _U64(1)) * n_seg
+        seg = np.minimum(y.astype(np.intp), n_seg - 1)
+        body = seg < n_seg - 1
+        sb = np.where(body, seg, 0)
+        u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
+        lq = log_dens[seg].copy()
+        if not np.all(body):  # the exponential tail
+            ex = -np.log(counter_uniform(key, base[~body] + _U64(2))) / b_tail
+            u[~body] = knots[-1] + ex
+            lq[~body] -= b_tail * ex
+        u_pos = (np.arange(k)[None, :] % strata + r) / strata if strata > 1 else r
+        s_c = st.s_lo[sl, None] + u_pos * grains.width[sl, None]
+        g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])
+        G = g[..., 0] + g[..., 1] + g[..., 2] + g[..., 3]
+        lu, lG = np.log(u), np.log(G)
+        t_c = u / G
+        lp = dens.log_pdf_rows(t_c[..., None] * g, grains.rows[sl]).sum(axis=-1)
+        lw = power * lp + (_kernels.LOG_HALF + lu - lG) - (lq + lG)
+        bad += int(np.sum(~np.isfinite(lw)))
+        w_c, ess[sl] = normalise_log_weights(lw.copy())
+        if jackknife:
+            w_c = jackknife_weights(w_c)
+        uu = t_c * G
+        mom += [np.sum(w_c * t_c), np.sum(w_c * t_c * t_c), np.sum(w_c * uu), np.sum(w_c * uu * uu)]
+        s[sl], t[sl], W[sl], logw[sl] = s_c, t_c, w_c, lw
+    return s, t, W, logw, ess, mom / n, bad
+
+
+def bin_step(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, t: np.ndarray, W: np.ndarray,
+             chunk: int, pf_n: int, pf_inv_dx: float) -> tuple[np.ndarray, float, float]:
+    """Pass 2 (:func:`bin_candidates`) and the driver's residual histogram in one pass.
+
+    Returns
+    -------
+    pf_halves : ndarray, shape (2, pf_n + 1)
+        Weighted histogram of f = F / ``binner.scale`` of the even and of the odd grains, bins of
+        1 / ``pf_inv_dx`` from 0, the last column the mass beyond (as :func:`force_halves_histogram`,
+        with the solver's <F>).
+    mean_w_x, mean_w_y : float
+        <w_x>, <w_y> per grain (``GrainSample.mean_loads``).
+    """
+    st = grains.statics
+    n = st.n
+    if not compiled():
+        bin_candidates(binner, grains, s, t, W, chunk)
+        pf = np.zeros((2, pf_n + 1))
+        swt = swts = 0.0
+        for c0 in range(0, n, chunk):
+            sl = slice(c0, min(c0 + chunk, n))
+            F = t[sl, :, None] * (0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :]))
+            y = np.minimum((F * (1.0 / binner.scale)) * pf_inv_dx, pf_n).astype(np.intp)
+            parity = (np.arange(sl.start, sl.stop) % 2)[:, None, None]
+            w = np.broadcast_to(W[sl, :, None], F.shape)
+            pf += np.bincount((y + parity * (pf_n + 1)).ravel(), weights=w.ravel(),
+                              minlength=2 * (pf_n + 1)).reshape(2, pf_n + 1)
+            wt = W[sl] * t[sl]
+            swt += float(np.sum(wt))
+            swts += float(np.sum(wt * s[sl]))
+        return pf, 0.5 * (swt + swts) / n, 0.5 * (swt - swts) / n
+    for c0 in range(0, n, chunk):  # the bandwidth rule's strided subsample (the first chunks)
+        if not binner.wants_spread:
+            break
+        sl = slice(c0, min(c0 + chunk, n))
+        F_c = t[sl, :, None] * (0.5 * (st.c[sl, None, :] + s[sl, :, None] * st.d[sl, None, :]))
+        binner.add_spread(F_c, np.broadcast_to(W[sl, :, None], F_c.shape),
+                          np.broadcast_to(grains.theta_red[sl, None, :], F_c.shape))
+    rows = grains.rows2 if binner.n_th > 1 else np.zeros_like(grains.rows2)
+    hist = np.zeros((BLOCKS, binner.hist.size))
+    pf = np.zeros((BLOCKS, 2 * (pf_n + 1)))
+    sums = np.zeros((BLOCKS, 4))
+    _kernels.bin_step(s, t, W, st.c, st.d, rows, 1.0 / binner.scale, 1.0 / binner.x_edges[1], binner.grid.n_x,
+                      float(pf_inv_dx), int(pf_n), hist, pf, sums)
+    tot = sums.sum(axis=0)
+    if not np.all(np.isfinite(tot)):
+        raise FloatingPointError("non-finite force or weight passed to the density estimate")
+    binner.add_counts(hist.sum(axis=0), float(tot[0]), float(tot[1]))
+    return pf.sum(axis=0).reshape(2, pf_n + 1), 0.5 * (tot[2] + tot[3]) / n, 0.5 * (tot[2] - tot[3]) / n
 
 
 # -- the driver's residual -------------------------------------------------------------------------------
