@@ -149,7 +149,9 @@ def test_killed_sample_leaves_the_old_file(runner, tmp_path, good_file, small_fu
     os.kill(pid, signal.SIGKILL)
     assert runner.wait(pid, timeout=30)["rc"] == -9
     assert _sha(out) == before and not list(tmp_path.glob("*.part"))
-    # and Ctrl-C: the chunks done go beside --out, exit 130
+    # and Ctrl-C: the chunks done go beside --out, exit 130 (a fresh stderr file: the killed run's
+    # progress lines must not stand for this run's)
+    err = tmp_path / "err2.txt"
     pid = runner.start(argv, tmp_path, err)
     _wait_for(lambda: err.exists() and "grains/s" in err.read_text())
     os.kill(pid, signal.SIGINT)
