@@ -55,6 +55,9 @@ ROWS: dict[str, tuple[str, float, dict, str]] = {
     "p3-0.0": ("full-z", 0.86, _p3(0.0), "auto"),
     **{f"p3-{p}": ("full-z", 0.86, _p3(p), "auto") for p in P3},
     "mix-0.86 reflect": ("full-z", 0.86, MIX, "reflect"),
+    # is a 1-D / reflect difference the mix's or the density estimate's? the same test without a mix
+    "p3-0.0 reflect": ("full-z", 0.86, _p3(0.0), "reflect"),
+    "z4-pi/3 full reflect": ("full", math.pi / 3, {"4": 1.0}, "reflect"),
 }
 
 
@@ -88,6 +91,7 @@ def run(row: str, grains: int, seed: int, k: int = 32) -> dict:
         pf, even, odd = _pf_and_halves(sol.sample, EDGES)
         F, _, w = sol.sample.thin(8, np.random.default_rng(seed)).contacts()
         out = _summary(pf, l1_distance(even, odd, EDGES) / math.sqrt(2), float(w.sum() ** 2 / np.sum(w * w)))
+        out["bandwidth"] = [float(b) for b in sol.result.state.density.bandwidth]
         out.update(converged=sol.converged, iterations=len(sol.result.history["residual"]),
                    message=sol.result.message, warnings=sorted({type(c.message).__name__ for c in caught}))
         if method == "full-z":
@@ -210,7 +214,8 @@ def report(runs: list[dict]) -> str:
     out += ["", "| comparison | grains | L1 at equal seeds | seed-to-seed L1 (first) | seed-to-seed L1 (second) |",
             "|---|---|---|---|---|"]
     for a, b in (("z4-pi/3 full", "z4-pi/3 full-z"), ("mix-0.86 full-z", "mix-0.86 prototype"),
-                 ("mix-0.86 full-z", "mix-0.86 reflect")):
+                 ("mix-0.86 full-z", "mix-0.86 reflect"), ("p3-0.0", "p3-0.0 reflect"),
+                 ("z4-pi/3 full", "z4-pi/3 full reflect")):
         for grains in sorted({g for (r, g) in rows if r == a}):
             if (b, grains) not in rows:
                 continue
@@ -253,6 +258,32 @@ def figure(runs: list[dict], out_dir: Path) -> list[Path]:
     return [path]
 
 
+def timing(grains: int, steps: int = 3, seed: int = 0) -> dict:
+    """Seconds per map step (k = 32) of `full` on four contacts (z4-pi/3) and of `full-z` on the mix
+    (mix-0.86), interleaved A B A B ... in one process after one warm-up step each (a shared machine's
+    load moves both alike), and their ratio."""
+    from edwards_full.solver import solver_class
+
+    rng = np.random.default_rng(seed)
+    solvers = {}
+    for row in ("z4-pi/3 full", "mix-0.86 full-z"):
+        method, exclusion, coord, _ = ROWS[row]
+        scene = Scene(fabric=Fabric(kind="isotropic", exclusion=exclusion), coordination=coord)
+        cfg = SolverConfig(method=method, n_grains=grains)
+        solver = solver_class(method).build(scene, cfg, rng)
+        state, _, _ = solver.step(solver.initial_state("exponential", rng), rng)  # warm-up
+        solvers[row] = [solver, state]
+    times: dict[str, list[float]] = {row: [] for row in solvers}
+    for _ in range(steps):
+        for row, entry in solvers.items():
+            t0 = time.perf_counter()
+            entry[1], _, _ = entry[0].step(entry[1], rng)
+            times[row].append(time.perf_counter() - t0)
+    med = {row: float(np.median(v)) for row, v in times.items()}
+    return {"grains": grains, "steps": steps, "seconds_per_step": times, "median": med,
+            "ratio mix/z4": med["mix-0.86 full-z"] / med["z4-pi/3 full"]}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grains", type=int, default=50_000)
@@ -261,12 +292,19 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="data/coordination_mix.json")
     ap.add_argument("--report", help="write the tables of this JSON to data/coordination_mix.md (stdout)")
     ap.add_argument("--figure", help="the P(3) sweep figure of this JSON")
+    ap.add_argument("--timing", action="store_true", help="seconds per step, full (z = 4) and full-z (the mix), "
+                    "interleaved, at --grains; written to --out")
     args = ap.parse_args(argv)
     if args.report:
         print(report(json.loads(Path(args.report).read_text())["runs"]))
         return
     if args.figure:
         print(figure(json.loads(Path(args.figure).read_text())["runs"], Path("data/figures_coordination_mix")))
+        return
+    if args.timing:
+        res = timing(args.grains)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        print(res)
         return
     out = Path(args.out)
     done = json.loads(out.read_text()) if out.exists() else {"runs": []}
