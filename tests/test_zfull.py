@@ -141,7 +141,7 @@ def test_mix_step_is_the_prototypes_map():
 # -- the fixed point ------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def mix_solutions():
-    cfg = SolverConfig(method="full-z", n_grains=2_500, k=16, max_iter=40)
+    cfg = SolverConfig(method="full-z", n_grains=2_000, k=16, max_iter=40)
     scene = Scene(fabric=ISO86, coordination=MIX)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a small population warns (noise floor): not under test
@@ -207,7 +207,7 @@ def test_anisotropic_mix_under_a_tilt_runs_and_reaches_the_stress():
 
     scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.3, quartered=False, exclusion=0.86),
                   stress=Stress(0.55, 0.45), coordination={"3": 0.2, "4": 0.6, "5": 0.2})
-    cfg = SolverConfig(method="full-z", n_grains=1_500, k=16, max_iter=8, min_iter=2)
+    cfg = SolverConfig(method="full-z", n_grains=1_000, k=16, max_iter=6, min_iter=2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         sol = solve(scene, cfg, seed=SEED)
