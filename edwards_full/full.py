@@ -137,6 +137,13 @@ class FullSolver(Solver):
     supports_extrapolation = True
     state_type = FullState
 
+    @classmethod
+    def grain_bytes(cls, config: SolverConfig) -> float:
+        """Per grain: s, t and the weight of k candidates (24 k bytes) for every iteration held (the current
+        one, the n_avg pooled and their concatenation) and the contacts' forces, angles and weights
+        (96 k) when the file is built; measured: 12 kB per grain at k = 32 (20 000 against 5 000 grains)."""
+        return 24.0 * config.k * (2 * config.n_avg + 2) + 96.0 * config.k + 400.0
+
     #: exponent of P in the structure factor: the square root of Eq. (transport)
     upsilon_power = 0.5
     #: force bandwidth (units of <F>) above which the estimate is flagged as oversmoothed
@@ -164,7 +171,11 @@ class FullSolver(Solver):
         self.target = np.array([scene.stress.w_x, scene.stress.w_y])
         ok = statics.stable
         if not ok.all():
-            raise SceneError(f"{(~ok).sum()} grains have no stable interval; the full solver needs every grain stable")
+            singular = int(np.sum(~ok & (np.abs(statics.c).sum(axis=1) == 0)))
+            why = (f" ({singular} with a singular load map: three contacts in one quadrant, possible for an "
+                   "exclusion below pi/4)" if singular else "")
+            raise SceneError(f"{(~ok).sum()} of {ok.size} grains have no stable interval{why}; the full solver "
+                             "needs every grain stable: use the MSTE (--method msa-1) or a larger exclusion")
         self._theta_red = sym.reduce(statics.theta)  # (n, 4)
         self._width = statics.width  # (n,): a property, computed once here
         self._grains: kernels.FixedGrains | None = None  # what the passes read (made on the first step)

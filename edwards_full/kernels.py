@@ -21,6 +21,7 @@ What is here:
 """
 from __future__ import annotations
 
+import contextlib
 import functools
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Callable
@@ -61,6 +62,21 @@ def single_thread() -> None:
         _kernels.single_thread()
 
 
+@contextlib.contextmanager
+def thread_count(n: int):
+    """This thread's kernels on ``n`` numba threads inside the block, the previous count restored after
+    (a sweep holds each point to one thread; the sums do not change: they run over fixed blocks)."""
+    if not _kernels.AVAILABLE:
+        yield
+        return
+    before = _kernels.get_thread_count()
+    _kernels.set_thread_count(min(n, _kernels.max_thread_count()))
+    try:
+        yield
+    finally:
+        _kernels.set_thread_count(before)
+
+
 def concurrent_calls_safe() -> bool:
     """Whether kernels may run in several Python threads at once (not under numba's workqueue layer)."""
     return _kernels.concurrent_calls_safe()
@@ -80,20 +96,33 @@ def compiled_twin(compiled_fn: Callable) -> Callable[[Callable], Callable]:
 
 
 # -- grains --------------------------------------------------------------------------------------------------
+#: a grain's load map is singular for the solve below this Hadamard ratio |det A| / prod |A_i| (1 for
+#: orthogonal rows; grains of the built-in fabrics lie above 1e-3): it is marked unstable, not solved
+CONDITION_FLOOR = 1e-12
+
+
 def grain_statics(theta: np.ndarray) -> tuple[np.ndarray, ...]:
     """``(theta, c, d, s_lo, s_hi)`` of :func:`edwards_full.statics.solve_grains` for angles (n, 4).
 
     Compiled: the hemisphere matrix and a pivoted elimination per grain; a singular grain sends
-    the whole call to numpy, whose solve raises for it.
+    the whole call to numpy.  Grains whose map is singular or nearly so (:data:`CONDITION_FLOOR`: all
+    contacts in one half-plane) get an empty stable interval and c = d = 0 instead of a crash.
     """
     from .statics import hemisphere_matrix, stable_interval
 
+    A = hemisphere_matrix(theta)
+    with np.errstate(all="ignore"):
+        bad = ~(np.abs(np.linalg.det(A)) > CONDITION_FLOOR * np.prod(np.linalg.norm(A, axis=2), axis=1))
+    if bad.any():  # the others solved as they would be alone; these: unstable, c = d = 0
+        n = theta.shape[0]
+        c, d, s_lo, s_hi = np.zeros((n, 4)), np.zeros((n, 4)), np.zeros(n), np.zeros(n)
+        _, c[~bad], d[~bad], s_lo[~bad], s_hi[~bad] = grain_statics(np.ascontiguousarray(theta[~bad]))
+        return theta, c, d, s_lo, s_hi
     if compiled() and theta.shape[0] > 0:  # one compiled pass per grain (same formulas)
         theta = np.ascontiguousarray(theta)
         c, d, lohi = np.empty_like(theta), np.empty_like(theta), np.empty((theta.shape[0], 2))
         if _kernels.grain_statics(theta, c, d, lohi) == 0:
             return theta, c, d, lohi[:, 0].copy(), lohi[:, 1].copy()
-    A = hemisphere_matrix(theta)
     rhs = np.broadcast_to(np.array([[1.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 1.0]]), (theta.shape[0], 4, 2))
     ab = np.linalg.solve(A, rhs)  # (n, 4, 2): columns a, b
     a, b = ab[..., 0], ab[..., 1]
