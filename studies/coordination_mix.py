@@ -292,6 +292,8 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="data/coordination_mix.json")
     ap.add_argument("--report", help="write the tables of this JSON to data/coordination_mix.md (stdout)")
     ap.add_argument("--figure", help="the P(3) sweep figure of this JSON")
+    ap.add_argument("--empirical", help="a packings' contact file (edwards_full.contacts.read): the theory against "
+                    "it (empirical_rows at --grains, --seeds), written to --out")
     ap.add_argument("--timing", action="store_true", help="seconds per step, full (z = 4) and full-z (the mix), "
                     "interleaved, at --grains; written to --out")
     args = ap.parse_args(argv)
@@ -300,6 +302,19 @@ def main(argv=None) -> None:
         return
     if args.figure:
         print(figure(json.loads(Path(args.figure).read_text())["runs"], Path("data/figures_coordination_mix")))
+        return
+    if args.empirical:
+        from edwards_full import contacts as contacts_io
+
+        c = contacts_io.read(args.empirical)
+        rows = empirical_rows(c, args.grains, args.seeds)
+        Path(args.out).write_text(json.dumps({"contacts": args.empirical, "n_contacts": int(c.n),
+                                              "n_packings": int(c.n_packings),
+                                              "P(z)": c.coordination_distribution(8).tolist(), "rows": rows}))
+        for r in rows:
+            print(r.get("coordination"), "|", r.get("fabric"), "|", r.get("refused") or
+                  {k: round(v, 4) for k, v in r["all"].items() if k in ("L1", "KS", "P_f(f<0.1)", "tail rate",
+                                                                       "measured P_f(f<0.1)", "measured tail rate")})
         return
     if args.timing:
         res = timing(args.grains)
