@@ -5,6 +5,9 @@ with the mix, the symmetry reduction, and the cost.
     nice -n 10 python -m studies.coordination_mix --grains 50000 --seeds 0 1 2 --out data/coordination_mix.json
     python -m studies.coordination_mix --report data/coordination_mix.json     # the tables, data/coordination_mix.md
     python -m studies.coordination_mix --figure data/coordination_mix.json     # data/figures_coordination_mix/
+    python -m studies.coordination_mix --timing --grains 250000 --out data/coordination_mix_timing_250k.json
+    python -m studies.coordination_mix --empirical data/packings/p1e-3.nc --grains 20000 --seeds 0 1 \
+        --out data/coordination_mix_empirical.json                              # the theory against packings
 
 Rows (isotropic stress, k = 32, jackknife weights, the package's defaults otherwise):
 
@@ -17,8 +20,9 @@ Rows (isotropic stress, k = 32, jackknife weights, the package's defaults otherw
 * ``mix-0.86 reflect``: the mix modelled on the reflect domain (P(F | theta) on [0, pi/2]) instead of
   the 1-D model: the symmetry reduction changes nothing.
 
-The empirical comparison (the packings' P(z) and forces) reads a packing's contacts through
-:func:`empirical_rows` once the packings (the ``jammed_packings`` study) are in the repository.
+The empirical comparison (:func:`empirical_rows`): {z = 4 only, the packings' P(z)} x {uniform angles at
+pi/3, at the packings' exclusion, the packings' own grains}, against the packings' forces, all contacts
+and each z-subset.
 Every finished run is written at once (a long study never loses finished work).
 """
 from __future__ import annotations
@@ -145,8 +149,8 @@ def empirical_rows(contacts, grains: int, seeds, exclusion: float = 0.86) -> lis
     packing's exclusion, the packing's own grains (the empirical fabric)}, method full-z.
 
     Each row: the solution's P_f (all contacts) and P_f_z against the packing's (:func:`measured_by_z`):
-    L1, KS, P_f(f < 0.1), tail rate, mean force per z.  Needs the packings' contacts (the
-    ``jammed_packings`` study, branch ``packings``): not in this repository yet, so not run here.
+    L1, KS, P_f(f < 0.1), tail rate, mean force per z (``contacts``: :class:`edwards_full.contacts.Contacts`,
+    e.g. data/packings/p1e-3.nc; results in data/coordination_mix.md).
     """
     from edwards_full.zfabric import EmpiricalZFabric, register_empirical_fabric
 
