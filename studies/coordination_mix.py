@@ -5,6 +5,9 @@ with the mix, the symmetry reduction, and the cost.
     nice -n 10 python -m studies.coordination_mix --grains 50000 --seeds 0 1 2 --out data/coordination_mix.json
     python -m studies.coordination_mix --report data/coordination_mix.json     # the tables, data/coordination_mix.md
     python -m studies.coordination_mix --figure data/coordination_mix.json     # data/figures_coordination_mix/
+    python -m studies.coordination_mix --timing --grains 250000 --out data/coordination_mix_timing_250k.json
+    python -m studies.coordination_mix --empirical data/packings/p1e-3.nc --grains 20000 --seeds 0 1 \
+        --out data/coordination_mix_empirical.json                              # the theory against packings
 
 Rows (isotropic stress, k = 32, jackknife weights, the package's defaults otherwise):
 
@@ -17,8 +20,9 @@ Rows (isotropic stress, k = 32, jackknife weights, the package's defaults otherw
 * ``mix-0.86 reflect``: the mix modelled on the reflect domain (P(F | theta) on [0, pi/2]) instead of
   the 1-D model: the symmetry reduction changes nothing.
 
-The empirical comparison (the packings' P(z) and forces) reads a packing's contacts through
-:func:`empirical_rows` once the packings (the ``jammed_packings`` study) are in the repository.
+The empirical comparison (:func:`empirical_rows`): {z = 4 only, the packings' P(z)} x {uniform angles at
+pi/3, at the packings' exclusion, the packings' own grains}, against the packings' forces, all contacts
+and each z-subset.
 Every finished run is written at once (a long study never loses finished work).
 """
 from __future__ import annotations
@@ -55,6 +59,9 @@ ROWS: dict[str, tuple[str, float, dict, str]] = {
     "p3-0.0": ("full-z", 0.86, _p3(0.0), "auto"),
     **{f"p3-{p}": ("full-z", 0.86, _p3(p), "auto") for p in P3},
     "mix-0.86 reflect": ("full-z", 0.86, MIX, "reflect"),
+    # is a 1-D / reflect difference the mix's or the density estimate's? the same test without a mix
+    "p3-0.0 reflect": ("full-z", 0.86, _p3(0.0), "reflect"),
+    "z4-pi/3 full reflect": ("full", math.pi / 3, {"4": 1.0}, "reflect"),
 }
 
 
@@ -88,6 +95,7 @@ def run(row: str, grains: int, seed: int, k: int = 32) -> dict:
         pf, even, odd = _pf_and_halves(sol.sample, EDGES)
         F, _, w = sol.sample.thin(8, np.random.default_rng(seed)).contacts()
         out = _summary(pf, l1_distance(even, odd, EDGES) / math.sqrt(2), float(w.sum() ** 2 / np.sum(w * w)))
+        out["bandwidth"] = [float(b) for b in sol.result.state.density.bandwidth]
         out.update(converged=sol.converged, iterations=len(sol.result.history["residual"]),
                    message=sol.result.message, warnings=sorted({type(c.message).__name__ for c in caught}))
         if method == "full-z":
@@ -141,8 +149,8 @@ def empirical_rows(contacts, grains: int, seeds, exclusion: float = 0.86) -> lis
     packing's exclusion, the packing's own grains (the empirical fabric)}, method full-z.
 
     Each row: the solution's P_f (all contacts) and P_f_z against the packing's (:func:`measured_by_z`):
-    L1, KS, P_f(f < 0.1), tail rate, mean force per z.  Needs the packings' contacts (the
-    ``jammed_packings`` study, branch ``packings``): not in this repository yet, so not run here.
+    L1, KS, P_f(f < 0.1), tail rate, mean force per z (``contacts``: :class:`edwards_full.contacts.Contacts`,
+    e.g. data/packings/p1e-3.nc; results in data/coordination_mix.md).
     """
     from edwards_full.zfabric import EmpiricalZFabric, register_empirical_fabric
 
@@ -210,7 +218,8 @@ def report(runs: list[dict]) -> str:
     out += ["", "| comparison | grains | L1 at equal seeds | seed-to-seed L1 (first) | seed-to-seed L1 (second) |",
             "|---|---|---|---|---|"]
     for a, b in (("z4-pi/3 full", "z4-pi/3 full-z"), ("mix-0.86 full-z", "mix-0.86 prototype"),
-                 ("mix-0.86 full-z", "mix-0.86 reflect")):
+                 ("mix-0.86 full-z", "mix-0.86 reflect"), ("p3-0.0", "p3-0.0 reflect"),
+                 ("z4-pi/3 full", "z4-pi/3 full reflect")):
         for grains in sorted({g for (r, g) in rows if r == a}):
             if (b, grains) not in rows:
                 continue
@@ -253,6 +262,32 @@ def figure(runs: list[dict], out_dir: Path) -> list[Path]:
     return [path]
 
 
+def timing(grains: int, steps: int = 3, seed: int = 0) -> dict:
+    """Seconds per map step (k = 32) of `full` on four contacts (z4-pi/3) and of `full-z` on the mix
+    (mix-0.86), interleaved A B A B ... in one process after one warm-up step each (a shared machine's
+    load moves both alike), and their ratio."""
+    from edwards_full.solver import solver_class
+
+    rng = np.random.default_rng(seed)
+    solvers = {}
+    for row in ("z4-pi/3 full", "mix-0.86 full-z"):
+        method, exclusion, coord, _ = ROWS[row]
+        scene = Scene(fabric=Fabric(kind="isotropic", exclusion=exclusion), coordination=coord)
+        cfg = SolverConfig(method=method, n_grains=grains)
+        solver = solver_class(method).build(scene, cfg, rng)
+        state, _, _ = solver.step(solver.initial_state("exponential", rng), rng)  # warm-up
+        solvers[row] = [solver, state]
+    times: dict[str, list[float]] = {row: [] for row in solvers}
+    for _ in range(steps):
+        for row, entry in solvers.items():
+            t0 = time.perf_counter()
+            entry[1], _, _ = entry[0].step(entry[1], rng)
+            times[row].append(time.perf_counter() - t0)
+    med = {row: float(np.median(v)) for row, v in times.items()}
+    return {"grains": grains, "steps": steps, "seconds_per_step": times, "median": med,
+            "ratio mix/z4": med["mix-0.86 full-z"] / med["z4-pi/3 full"]}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grains", type=int, default=50_000)
@@ -261,12 +296,34 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default="data/coordination_mix.json")
     ap.add_argument("--report", help="write the tables of this JSON to data/coordination_mix.md (stdout)")
     ap.add_argument("--figure", help="the P(3) sweep figure of this JSON")
+    ap.add_argument("--empirical", help="a packings' contact file (edwards_full.contacts.read): the theory against "
+                    "it (empirical_rows at --grains, --seeds), written to --out")
+    ap.add_argument("--timing", action="store_true", help="seconds per step, full (z = 4) and full-z (the mix), "
+                    "interleaved, at --grains; written to --out")
     args = ap.parse_args(argv)
     if args.report:
         print(report(json.loads(Path(args.report).read_text())["runs"]))
         return
     if args.figure:
         print(figure(json.loads(Path(args.figure).read_text())["runs"], Path("data/figures_coordination_mix")))
+        return
+    if args.empirical:
+        from edwards_full import contacts as contacts_io
+
+        c = contacts_io.read(args.empirical)
+        rows = empirical_rows(c, args.grains, args.seeds)
+        Path(args.out).write_text(json.dumps({"contacts": args.empirical, "n_contacts": int(c.n),
+                                              "n_packings": int(c.n_packings),
+                                              "P(z)": c.coordination_distribution(8).tolist(), "rows": rows}))
+        for r in rows:
+            print(r.get("coordination"), "|", r.get("fabric"), "|", r.get("refused") or
+                  {k: round(v, 4) for k, v in r["all"].items() if k in ("L1", "KS", "P_f(f<0.1)", "tail rate",
+                                                                       "measured P_f(f<0.1)", "measured tail rate")})
+        return
+    if args.timing:
+        res = timing(args.grains)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        print(res)
         return
     out = Path(args.out)
     done = json.loads(out.read_text()) if out.exists() else {"runs": []}
