@@ -93,10 +93,13 @@ def test_fresh_grains_keep_the_solution_lambda_and_its_stress():
         draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 1)))
     assert not [w for w in caught if issubclass(w.category, StressTargetWarning)]
     # the MSTE's 1.5 on the paper's fabric sits in x-axis forces far beyond its density grid (99.9 %
-    # quantile of F 20 against 1.5 for the law; data/stress.md): its stored law carries ratio 1.05, and says so
+    # quantile of F 20 against 1.5 for the law; data/stress.md): what its stored law carries is erratic
+    # at 3000 grains (fresh-grain ratios 1.29, 1.42 at seeds 2, 3 before the MSTE's counter-stream pool,
+    # 1.50, 1.57 after, against the 2 % tolerance), so this takes a seed whose law misses (seed 3: 5 %)
+    # and checks that it says so
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        msa = solve(Scene(stress=Stress(0.6, 0.4)), SolverConfig(method="msa-1", n_grains=3000, max_iter=30), seed=2)
+        msa = solve(Scene(stress=Stress(0.6, 0.4)), SolverConfig(method="msa-1", n_grains=3000, max_iter=30), seed=3)
         law = law_from_dataset(msa.dataset)
     with pytest.warns(StressTargetWarning, match="does not carry this solution"):
         draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 0)))
