@@ -163,6 +163,11 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
     SamplingError
         A bad argument or a solution that cannot be sampled (raised before any computation).
     """
+    from .. import provenance
+
+    call = provenance.made_by(provenance.api_call(
+        "sampling.sample", str(solution_ds) if isinstance(solution_ds, os.PathLike) else solution_ds, n_grains, seed=seed,
+        stats=tuple(stats), chunk=chunk, candidates=candidates, workers=workers, scheduler=scheduler))
     n_grains = check_count("number of grains", n_grains, 1)
     chunk = check_count("chunk", chunk, 1)
     candidates = check_count("candidates", SAMPLE_CANDIDATES if candidates is None else candidates, 2)
@@ -188,6 +193,10 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         except NotASolutionError as err:
             raise SamplingError(str(err)) from None
     law = law_from_dataset(solution_ds)
+    four_contact = [s for s in names if s != "pst"]
+    if law.scene.is_mixed and four_contact:  # their accumulators read (n, k, 4) forces and angles
+        raise SamplingError(f"statistic(s) {', '.join(four_contact)} are defined on four-contact grains; a "
+                            f"solution with a coordination mix {dict(law.scene.coordination)} supports 'pst'")
     if solver_class(law.method).candidate_loads:
         from dataclasses import replace
 
@@ -210,7 +219,7 @@ def sample(solution_ds: xr.Dataset | str | os.PathLike, n_grains: int, seed: int
         if threads > 1 and n_chunks > 1:
             where = f"in-process, {threads} threads"
     wall = time.perf_counter() - t0
-    return to_dataset(acc, law, names, n_grains, chunk, seed, interrupted, wall, where, source_path)
+    return to_dataset(acc, law, names, n_grains, chunk, seed, interrupted, wall, where, source_path, call)
 
 
 def sample_command(args, usage_error) -> int:

@@ -5,7 +5,8 @@ from typing import TYPE_CHECKING, Any
 
 import xarray as xr
 
-from .. import __version__
+from .. import provenance
+from ..schema import entry, has_entry
 from ..solver import solver_class
 from .chunks import Partial
 from .statistics import STATS
@@ -17,20 +18,21 @@ __all__ = ["to_dataset"]
 
 
 def to_dataset(acc: Partial, law: "Law", names, n_grains, chunk, seed, interrupted, wall, where,
-                source_path) -> xr.Dataset:
+                source_path, call: str = "") -> xr.Dataset:
     data: dict[str, xr.Variable] = {}
     for name in names:
         sums = {k.split("/", 1)[1]: v for k, v in acc.arrays.items() if k.startswith(name + "/")}
         data.update(STATS[name].to_dataset(sums, acc.n_grains, law))
-    coords = {k: v for k, v in data.items() if k in {d for var in data.values() for d in var.dims}}
+    dims = {d for var in data.values() for d in var.dims}
+    coords = {k: v for k, v in data.items() if k in dims or (has_entry(k) and entry(k).coord)}  # (and bounds)
     data = {k: v for k, v in data.items() if k not in coords}
     src = law.source
     candidates = solver_class(law.method).candidate_loads
     attrs: dict[str, Any] = {
         "Conventions": "CF-1.8",
         "title": f"edwards_full large-sample statistics ({law.method}, exact protocol)",
-        "source": f"edwards_full {__version__}",
-        "history": f"edwards-full sample, seed {seed}, {acc.n_grains} of {n_grains} grains, chunk {chunk} ({where})",
+        **provenance.attrs(call or f"edwards_full.sampling.sample(<Dataset>, {n_grains}, seed={seed}, "
+                                   f"stats={tuple(names)!r}, chunk={chunk})"),
         "method": law.method, "stats": ",".join(names), "seed": int(seed), "chunk": int(chunk),
         "n_grains_requested": int(n_grains), "n_grains_done": int(acc.n_grains),
         "n_chunks_done": int(acc.n_chunks), "n_chunks": int(-(-n_grains // chunk)),
