@@ -24,8 +24,8 @@ import numpy as np
 import xarray as xr
 
 __all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "SWEEP", "FILES", "GRIDS", "entry", "has_entry",
-           "variable", "sweep_entry", "sweep_variable",
-           "binned", "BOUNDS_DIM", "IN_FORCE", "PER_FORCE", "IN_GRAINS", "FIT_ATTRS",
+           "variable", "sweep_entry", "sweep_variable", "binned", "BOUNDS_DIM", "IN_FORCE", "PER_FORCE", "IN_GRAINS",
+           "FIT_ATTRS",
            "required_variables", "required_attrs", "format_markdown", "FIT_FAMILIES", "RESIDUAL_NORM"]
 
 
