@@ -636,6 +636,46 @@ def collect(spec: SweepSpec, out: str | os.PathLike, warm: bool = False) -> xr.D
     return combine(spec, dss, warm=warm)
 
 
+def _coarse_ranks(n: int) -> list[int]:
+    """Rank of each position 0 .. n-1 of an axis in a coarse-to-fine order: both ends, the middle, then the
+    middles of the halves, ... (so the first points solved span the axis)."""
+    order, seen, queue = [], set(), [(0, n - 1)]
+    for end in (0, n - 1):
+        if end not in seen:
+            seen.add(end)
+            order.append(end)
+    while queue:
+        nxt = []
+        for lo, hi in queue:
+            if hi - lo < 2:
+                continue
+            mid = (lo + hi) // 2
+            if mid not in seen:
+                seen.add(mid)
+                order.append(mid)
+            nxt += [(lo, mid), (mid, hi)]
+        queue = nxt
+    rank = {p: r for r, p in enumerate(order)}
+    return [rank[i] for i in range(n)]
+
+
+def solve_order(spec: SweepSpec, points: list[Point], warm: bool) -> list[Point]:
+    """The order points are started in: coarse to fine over every axis (a stopped sweep has covered its whole
+    range), except along the first axis of a warm sweep, whose chains run in order.  The numbers do not
+    depend on it (each point's seed is keyed by its index)."""
+    if not spec.grid:
+        return list(points)
+    ranks = [_coarse_ranks(n) for n in spec.shape]
+
+    def key(p: Point):
+        r = [ranks[a][i] for a, i in enumerate(p.position)]
+        if warm:
+            r[0] = p.position[0]  # a chain in order (its predecessor first)
+        return (max(r), sum(r), p.index)
+
+    return sorted(points, key=key)
+
+
 def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = None,
               scheduler: str | None = None, client=None, resume: bool = False, warm: bool = False,
               progress: bool = True, stop_after: int | None = None) -> xr.Dataset | None:
@@ -685,7 +725,7 @@ def run_sweep(spec: SweepSpec, out: str | os.PathLike, *, workers: int | None = 
     pts = spec.points()
     path_of = {p.index: pdir / f"{p.index}.nc" for p in pts}
     done = {i for i, p in path_of.items() if p.exists()}
-    todo = [p for p in pts if p.index not in done]
+    todo = solve_order(spec, [p for p in pts if p.index not in done], warm)
     payload = {p.index: {"index": p.index, "scene": s.to_json(), "config": c.to_json(),
                          "seed": spec.seed_of(p), "values": json.dumps(p.values)}
                for p in todo for s, c in [spec.scene_config(p)]}

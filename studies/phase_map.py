@@ -140,7 +140,7 @@ def report(got: dict) -> str:
         cell = {(r["ratio"], r["epsilon"]): r for r in rows}
         short = {"converged": "ok", "stress-target-missed": "MISS", "not-converged": "nc", "failed": "FAIL"}
         out += [f"`{m['command']}` ({m['where']}, {m['seconds']:.0f} s for {m['n_points']} points).  Fabric "
-                "1 + ε cos 2θ, not quartered; 50 000 grains; at most 40 iterations.  A cell: status (ok: "
+                f"1 + ε cos 2θ, not quartered; {m.get('grains', 50000):,} grains; at most {MAX_ITER} iterations.  A cell: status (ok: "
                 "converged on target; MISS: stress target missed, StressTargetWarning; nc: not converged), "
                 "the <w_x>/<w_y> reached, and `T` where the force tail ran away (ForceTailWarning: the top "
                 "0.1 % of contacts carry more than 3 % of the force).", ""]
@@ -225,7 +225,9 @@ def main(argv=None) -> int:
         ds, secs = _run(spec(a.grains), work, "map", **kw)
         shutil.copy(work / "map.nc", DATA / "phase_map.nc")
         plot_map(ds, Path(a.figures) / "phase_map.png")
-        _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where,
+        _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where, "grains": a.grains,
+                             "cpu_seconds": float(np.nansum(ds.cpu_time.values)),
+                             "peak_memory_MiB_max": float(np.nanmax(ds.peak_memory.values)),
                              "command": f"python -m studies.phase_map map --grains {a.grains}"
                                         + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "map-so-far":  # the points finished so far (the map's sweep still running or stopped)
@@ -234,7 +236,7 @@ def main(argv=None) -> int:
         ds.to_netcdf(DATA / "phase_map.nc")
         plot_map(ds, Path(a.figures) / "phase_map.png")
         done = int(np.sum(ds.status.values != "pending"))
-        _update(out, "map", {**summarise_map(ds), "points_done": done, "where": where,
+        _update(out, "map", {**summarise_map(ds), "points_done": done, "where": where, "grains": a.grains,
                              "seconds": float(np.nansum(ds.wall_time.values)) / (a.workers or 1),
                              "command": f"python -m studies.phase_map map --grains {a.grains} --workers 2 "
                                         f"(stopped after {done} points; --resume by running it again)"})

@@ -202,3 +202,20 @@ def test_replica_seeds_are_common_across_the_other_fields():
     assert len({default.seed_of(p) for p in default.points()}) == 4
     with pytest.raises(SweepError, match="needs a seed axis"):
         parse_spec({**SPEC, "seeds": "replica"})
+
+
+def test_points_start_coarse_to_fine_and_chains_in_order():
+    """A stopped sweep has covered its whole range (ends first, then middles); a warm chain runs in order."""
+    from edwards_full.sweep import _coarse_ranks, solve_order
+
+    assert sorted(_coarse_ranks(6)) == list(range(6))
+    r = _coarse_ranks(6)
+    assert r[0] == 0 and r[5] == 1 and r[2] == 2  # both ends, then the middle
+    sp = parse_spec({**SPEC, "axes": {"stress.ratio": [1.0, 1.2, 1.4, 1.6, 1.8, 2.0], "fabric.epsilon": [0.0, 0.5]}})
+    first = [tuple(p.values.values()) for p in solve_order(sp, sp.points(), warm=False)[:4]]
+    assert set(first) == {(1.0, 0.0), (1.0, 0.5), (2.0, 0.0), (2.0, 0.5)}
+    for warm in (True,):
+        order = [p.index for p in solve_order(sp, sp.points(), warm)]
+        for p in sp.points():
+            pred = sp.predecessor(p)
+            assert pred is None or order.index(pred) < order.index(p.index)
