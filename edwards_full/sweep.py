@@ -587,8 +587,10 @@ def _local_cluster(workers: int):
     one = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")}
     # processes of one thread each (the points are GIL-bound Python between the kernels); the
     # environment is set before each worker starts (numba reads NUMBA_NUM_THREADS at import)
-    cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.CRITICAL, env=one)
+    with warnings.catch_warnings():  # the scheduler's HTTP server says when 8787 is taken: not our business
+        warnings.filterwarnings("ignore", message="Port .* is already in use")
+        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.CRITICAL, env=one)
     return cluster, distributed.Client(cluster)
 
 
