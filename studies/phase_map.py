@@ -162,9 +162,9 @@ def report(got: dict) -> str:
             out.append(f"| {r:g} | " + " | ".join(f"{cell[(r, e)]['L1_full_msa']:.4f}" for e in eps) + " |")
         out += ["", f"Status counts: {json.dumps(m['status_counts'])}; converged without a runaway tail: "
                 f"{json.dumps(m['reached_without_runaway_tail'])}.", ""]
-    w = got.get("warm")
-    if w:
-        out += ["## Warm against cold", "", f"`{w['command']}` ({w['where']}): {w['n_warm_points']} points started "
+    for key in sorted(k for k in got if k.startswith("warm")):
+        w = got[key]
+        out += [f"## Warm against cold ({w.get('grains', 50000):,} grains; spec {json.dumps(w.get('spec'))})", "", f"`{w['command']}` ({w['where']}): {w['n_warm_points']} points started "
                 f"warm; median over them: iterations {w['iterations_cold_median']:.0f} cold, "
                 f"{w['iterations_saved_median']:+.0f} saved; wall time {w['wall_time_cold_median_s']:.1f} s cold, "
                 f"{w['wall_time_saved_median_s']:+.1f} s saved (median fraction "
@@ -172,9 +172,9 @@ def report(got: dict) -> str:
                 f"both converged, {w['n_both_converged']} points): median full "
                 f"{w['L1_warm_cold_median_full']}, msa-1 {w['L1_warm_cold_median_msa']}; statuses changed: "
                 f"{w['status_changed']}.", ""]
-    sd = got.get("seeds")
-    if sd:
-        out += ["## Seed spread", "", f"`{sd['command']}`: two more seeds at each point; L1 of P_f seed to seed, "
+    for key in sorted(k for k in got if k.startswith("seeds")):
+        sd = got[key]
+        out += [f"## Seed spread ({sd.get('grains', 50000):,} grains)", "", f"`{sd['command']}`: two more seeds at each point; L1 of P_f seed to seed, "
                 "and of the map's point to each.", "", "| ratio | ε | method | status | L1 seed to seed | "
                 "L1 map to seeds |", "|---|---|---|---|---|---|"]
         for r in sd["rows"]:
@@ -185,12 +185,16 @@ def report(got: dict) -> str:
     if tp:
         a, b = tp["in_process"], tp["workers_2"]
         out += ["## Throughput (one run each, on a 2-core machine shared with other jobs: the ratio only)", "",
-                f"`{tp['command']}`: {a['points']} points (the map's corners, both methods): in process "
+                f"`{tp['command']}`: {a['points']} points (ratio 1, ε 0, both methods): in process "
                 f"{a['points_per_minute']:.2f} points/min ({a['seconds']:.0f} s), 2 workers "
                 f"{b['points_per_minute']:.2f} points/min ({b['seconds']:.0f} s): ratio "
                 f"{tp['ratio_workers_to_in_process']:.2f}.  Peak memory: in process {a['peak_memory_MiB_max']:.0f} "
                 f"MiB, per worker {b['peak_memory_MiB_max']:.0f} MiB (largest; median {b['peak_memory_MiB_median']:.0f}). "
-                f"Numbers identical: {tp['identical_numbers']}.", ""]
+                f"Numbers identical: {tp['identical_numbers']}.  CPU seconds (every thread of the processes that "
+                f"ran the points): in process {a.get('cpu_seconds', float('nan')):.1f}, workers "
+                f"{b.get('cpu_seconds', float('nan')):.1f} (each fresh worker imports the package and loads the "
+                "compiled kernels on its first point).  The machine ran 20-30 other processes (load average "
+                "about 26): the wall times measure the share each process got, not the executors.", ""]
     return "\n".join(out)
 
 
@@ -285,7 +289,7 @@ def main(argv=None) -> int:
                              for i, r in enumerate(ds.stress_ratio.values) for j, e in enumerate(ds.fabric_epsilon.values)
                              for k, m in enumerate(METHODS) if both[i, j, k]},
             "status_changed": int(np.sum(ds.status.values != cold.status.values)),
-            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM,
+            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM, "grains": a.grains,
             "command": f"python -m studies.phase_map warm --grains {a.grains}"
                        + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "seeds":
@@ -308,7 +312,7 @@ def main(argv=None) -> int:
                     c = cold.sel({"stress_ratio": r, "fabric_epsilon": e, "method": m})
                     row["L1_map_to_seeds"] = [float(l1_pf(c.P_f.values, x)) for x in pf]
                 rows.append(row)
-        _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where,
+        _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where, "grains": a.grains,
                                "command": f"python -m studies.phase_map seeds --grains {a.grains}"
                                           + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "report":
