@@ -140,7 +140,7 @@ def report(got: dict) -> str:
         cell = {(r["ratio"], r["epsilon"]): r for r in rows}
         short = {"converged": "ok", "stress-target-missed": "MISS", "not-converged": "nc", "failed": "FAIL"}
         out += [f"`{m['command']}` ({m['where']}, {m['seconds']:.0f} s for {m['n_points']} points).  Fabric "
-                "1 + ε cos 2θ, not quartered; 50 000 grains; at most 40 iterations.  A cell: status (ok: "
+                f"1 + ε cos 2θ, not quartered; {m.get('grains', 50000):,} grains; at most {MAX_ITER} iterations.  A cell: status (ok: "
                 "converged on target; MISS: stress target missed, StressTargetWarning; nc: not converged), "
                 "the <w_x>/<w_y> reached, and `T` where the force tail ran away (ForceTailWarning: the top "
                 "0.1 % of contacts carry more than 3 % of the force).", ""]
@@ -162,9 +162,9 @@ def report(got: dict) -> str:
             out.append(f"| {r:g} | " + " | ".join(f"{cell[(r, e)]['L1_full_msa']:.4f}" for e in eps) + " |")
         out += ["", f"Status counts: {json.dumps(m['status_counts'])}; converged without a runaway tail: "
                 f"{json.dumps(m['reached_without_runaway_tail'])}.", ""]
-    w = got.get("warm")
-    if w:
-        out += ["## Warm against cold", "", f"`{w['command']}` ({w['where']}): {w['n_warm_points']} points started "
+    for key in sorted(k for k in got if k.startswith("warm")):
+        w = got[key]
+        out += [f"## Warm against cold ({w.get('grains', 50000):,} grains; spec {json.dumps(w.get('spec'))})", "", f"`{w['command']}` ({w['where']}): {w['n_warm_points']} points started "
                 f"warm; median over them: iterations {w['iterations_cold_median']:.0f} cold, "
                 f"{w['iterations_saved_median']:+.0f} saved; wall time {w['wall_time_cold_median_s']:.1f} s cold, "
                 f"{w['wall_time_saved_median_s']:+.1f} s saved (median fraction "
@@ -172,9 +172,9 @@ def report(got: dict) -> str:
                 f"both converged, {w['n_both_converged']} points): median full "
                 f"{w['L1_warm_cold_median_full']}, msa-1 {w['L1_warm_cold_median_msa']}; statuses changed: "
                 f"{w['status_changed']}.", ""]
-    sd = got.get("seeds")
-    if sd:
-        out += ["## Seed spread", "", f"`{sd['command']}`: two more seeds at each point; L1 of P_f seed to seed, "
+    for key in sorted(k for k in got if k.startswith("seeds")):
+        sd = got[key]
+        out += [f"## Seed spread ({sd.get('grains', 50000):,} grains)", "", f"`{sd['command']}`: two more seeds at each point; L1 of P_f seed to seed, "
                 "and of the map's point to each.", "", "| ratio | ε | method | status | L1 seed to seed | "
                 "L1 map to seeds |", "|---|---|---|---|---|---|"]
         for r in sd["rows"]:
@@ -185,12 +185,16 @@ def report(got: dict) -> str:
     if tp:
         a, b = tp["in_process"], tp["workers_2"]
         out += ["## Throughput (one run each, on a 2-core machine shared with other jobs: the ratio only)", "",
-                f"`{tp['command']}`: {a['points']} points (the map's corners, both methods): in process "
+                f"`{tp['command']}`: {a['points']} points (ratio 1, ε 0, both methods): in process "
                 f"{a['points_per_minute']:.2f} points/min ({a['seconds']:.0f} s), 2 workers "
                 f"{b['points_per_minute']:.2f} points/min ({b['seconds']:.0f} s): ratio "
                 f"{tp['ratio_workers_to_in_process']:.2f}.  Peak memory: in process {a['peak_memory_MiB_max']:.0f} "
                 f"MiB, per worker {b['peak_memory_MiB_max']:.0f} MiB (largest; median {b['peak_memory_MiB_median']:.0f}). "
-                f"Numbers identical: {tp['identical_numbers']}.", ""]
+                f"Numbers identical: {tp['identical_numbers']}.  CPU seconds (every thread of the processes that "
+                f"ran the points): in process {a.get('cpu_seconds', float('nan')):.1f}, workers "
+                f"{b.get('cpu_seconds', float('nan')):.1f} (each fresh worker imports the package and loads the "
+                "compiled kernels on its first point).  The machine ran 20-30 other processes (load average "
+                "about 26): the wall times measure the share each process got, not the executors.", ""]
     return "\n".join(out)
 
 
@@ -225,7 +229,9 @@ def main(argv=None) -> int:
         ds, secs = _run(spec(a.grains), work, "map", **kw)
         shutil.copy(work / "map.nc", DATA / "phase_map.nc")
         plot_map(ds, Path(a.figures) / "phase_map.png")
-        _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where,
+        _update(out, "map", {**summarise_map(ds), "seconds": secs, "where": where, "grains": a.grains,
+                             "cpu_seconds": float(np.nansum(ds.cpu_time.values)),
+                             "peak_memory_MiB_max": float(np.nanmax(ds.peak_memory.values)),
                              "command": f"python -m studies.phase_map map --grains {a.grains}"
                                         + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "map-so-far":  # the points finished so far (the map's sweep still running or stopped)
@@ -234,7 +240,7 @@ def main(argv=None) -> int:
         ds.to_netcdf(DATA / "phase_map.nc")
         plot_map(ds, Path(a.figures) / "phase_map.png")
         done = int(np.sum(ds.status.values != "pending"))
-        _update(out, "map", {**summarise_map(ds), "points_done": done, "where": where,
+        _update(out, "map", {**summarise_map(ds), "points_done": done, "where": where, "grains": a.grains,
                              "seconds": float(np.nansum(ds.wall_time.values)) / (a.workers or 1),
                              "command": f"python -m studies.phase_map map --grains {a.grains} --workers 2 "
                                         f"(stopped after {done} points; --resume by running it again)"})
@@ -283,7 +289,7 @@ def main(argv=None) -> int:
                              for i, r in enumerate(ds.stress_ratio.values) for j, e in enumerate(ds.fabric_epsilon.values)
                              for k, m in enumerate(METHODS) if both[i, j, k]},
             "status_changed": int(np.sum(ds.status.values != cold.status.values)),
-            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM,
+            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM, "grains": a.grains,
             "command": f"python -m studies.phase_map warm --grains {a.grains}"
                        + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "seeds":
@@ -306,7 +312,7 @@ def main(argv=None) -> int:
                     c = cold.sel({"stress_ratio": r, "fabric_epsilon": e, "method": m})
                     row["L1_map_to_seeds"] = [float(l1_pf(c.P_f.values, x)) for x in pf]
                 rows.append(row)
-        _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where,
+        _update(out, "seeds", {"rows": rows, "seconds": secs, "where": where, "grains": a.grains,
                                "command": f"python -m studies.phase_map seeds --grains {a.grains}"
                                           + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "report":
