@@ -432,12 +432,13 @@ def make_packing(proto: PackingProtocol, seed: int) -> Packing:
 
 
 def _aspect_ramp(eng: _Engine, proto: PackingProtocol, m, fb, max_steps: int = 150):
-    """Reach sigma_xx / sigma_yy = R and the pressure together: a 2 x 2 Broyden iteration on
+    """Reach sigma_xx / sigma_yy = R and the pressure together: a secant iteration per variable on
     u = (ln area, ln(L_x / L_y)) against r = (ln p / p_t, ln(sigma_xx / sigma_yy) / R), one minimisation a
-    step, steps capped (0.01 in the aspect: a quasi-static pure-shear ramp).
+    step, steps capped (0.01: a quasi-static pure-shear ramp at the target pressure).
 
-    The start Jacobian: d ln p / d ln area from the isotropic secant's last slope, and a shear response
-    of -10 (the ratio's rise per unit of aspect; Broyden corrects both).  Returns _measure's tuple, the
+    The start slopes: d ln p / d ln area from the isotropic secant's last slope, and a shear response of
+    -10 (the ratio's rise per unit of aspect); each is updated by its own secant while it stays within a
+    factor 5 and of the right sign (plastic events make single steps noisy).  Returns _measure's tuple, the
     force balance and the largest ratio reached (a frictionless packing yields: beyond sigma_xx / sigma_yy
     about 1.2-1.25 it flows instead of holding the ratio)."""
     target = math.log(proto.stress_ratio)
@@ -463,15 +464,15 @@ def _aspect_ramp(eng: _Engine, proto: PackingProtocol, m, fb, max_steps: int = 1
         r = np.array([math.log(0.5 * (stress[0] + stress[1]) / proto.pressure),
                       math.log(stress[0] / stress[1]) - target])
         if u_prev is not None:
+            # each residual's own secant slope (a diagonal Jacobian): a full Broyden update lets the aspect's
+            # residual drive the area where the ratio cannot rise (past yield), and the pressure runs away
             du, dr = u - u_prev, r - r_prev
-            if du @ du > 0:
-                J = J + np.outer(dr - J @ du, du) / (du @ du)
-            if J[0, 0] >= 0 or J[1, 1] >= 0:  # a plastic event broke the local response: restart it
-                J = np.array([[-1.0 / max(eng.last_excess, 1e-6), 0.0], [0.0, -10.0]])
-        try:
-            step = -np.linalg.solve(J, r)
-        except np.linalg.LinAlgError:
-            step = -r / np.diag(J)
+            for k in (0, 1):
+                if abs(du[k]) > 1e-6:
+                    slope = dr[k] / du[k]
+                    if slope < 0 and 0.2 < slope / J[k, k] < 5:
+                        J[k, k] = slope
+        step = -r / np.diag(J)
         step[0] = float(np.clip(step[0], -0.01, 0.01))
         step[1] = float(np.clip(step[1], -0.01, 0.01))
         u_prev, r_prev = u, r
