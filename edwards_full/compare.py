@@ -181,15 +181,23 @@ def _stats_from_sums(S: np.ndarray, n: np.ndarray, laws: Sequence[SolutionLaw1D]
     return out
 
 
-def _ks_weighted(f_sorted: np.ndarray, w: np.ndarray, cdf_sorted: np.ndarray) -> np.ndarray:
-    """KS distance of weighted samples (rows of ``w``, the weights of ``f_sorted``) to a continuous CDF."""
+def _ks_weighted(f_sorted: np.ndarray, w: np.ndarray, cdfs: Sequence[np.ndarray]) -> np.ndarray:
+    """KS distances of weighted samples (rows of ``w``, the weights of ``f_sorted``) to continuous CDFs.
+
+    Returns
+    -------
+    ndarray, shape (rows of w, len(cdfs))
+    """
     cw = np.cumsum(w, axis=1)
     tot = cw[:, -1:]
     upper = cw / tot
     lower = (cw - w) / tot
-    d = np.maximum(np.abs(upper - cdf_sorted[None, :]), np.abs(lower - cdf_sorted[None, :]))
-    d = np.where(w > 0, d, 0.0)  # a point not drawn is no jump of the replica's ECDF
-    return d.max(axis=1)
+    drawn = w > 0  # a point not drawn is no jump of the replica's ECDF
+    out = np.empty((w.shape[0], len(cdfs)))
+    for k, c in enumerate(cdfs):
+        d = np.maximum(np.abs(upper - c[None, :]), np.abs(lower - c[None, :]))
+        out[:, k] = np.where(drawn, d, 0.0).max(axis=1)
+    return out
 
 
 def _basic(point: np.ndarray, qs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -270,7 +278,7 @@ def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.
         for k in st:
             reps[k].append(st[k])
         w = W[:, unit_sorted]
-        ks_rep.append(np.stack([_ks_weighted(fs, w, c) for c in cdfs], axis=1) if laws else np.zeros((b, 0)))
+        ks_rep.append(_ks_weighted(fs, w, cdfs) if laws else np.zeros((b, 0)))
         done += b
     reps = {k: np.concatenate(v) for k, v in reps.items()}
     ks_rep = np.concatenate(ks_rep)
@@ -298,7 +306,7 @@ def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.
     v["L1_excess"] = variable("L1_excess", L1 - L1_floor)
     v["KS"] = variable("KS", ks)
     # the exact KS is the point; the replicas' binned-free weighted KS gives its spread
-    ks_self = np.array([_ks_weighted(fs, np.ones((1, fs.size)), c)[0] for c in cdfs])
+    ks_self = _ks_weighted(fs, np.ones((1, fs.size)), cdfs)[0] if laws else np.zeros(0)
     lo, hi = _basic(ks, q(ks_rep) + (ks - ks_self)[None, :])
     v["KS_lo"], v["KS_hi"] = variable("KS_lo", lo), variable("KS_hi", hi)
     v["KS_se"] = variable("KS_se", ks_rep.std(axis=0, ddof=1))
