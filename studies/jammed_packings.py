@@ -197,13 +197,13 @@ def table_markdown(cmp: dict) -> str:
                 f", tail rate [1.5, 4] = {_iv(float(ds.tail_rate_data[0]), float(ds.tail_rate_data_lo[0]), float(ds.tail_rate_data_hi[0]), '{:.3f}')}"
                 f", [1, 3] = {_iv(float(ds.tail_rate_data[1]), float(ds.tail_rate_data_lo[1]), float(ds.tail_rate_data_hi[1]), '{:.3f}')}"
                 f"; L1 noise floor {float(ds.L1_noise_floor):.4f}", "",
-                "| solution | L1 [95 %] | L1 - floor | KS [95 %] | P_f(f<0.1) (data - sol)/SE | tail [1.5,4] (data - sol)/SE |",
+                "| solution | L1 +- 1.96 SE | L1 - floor | KS +- 1.96 SE | P_f(f<0.1) (data - sol)/SE | tail [1.5,4] (data - sol)/SE |",
                 "|---|---|---|---|---|---|"]
         se_p, se_t = float(ds.P_small_data_se), float(ds.tail_rate_data_se[0])
         for k, lab in enumerate(ds.solution.values):
             ps, ts = float(ds.P_small_solution[k]), float(ds.tail_rate_solution[k, 0])
-            out.append(f"| {lab} | {_iv(float(ds.L1[k]), float(ds.L1_lo[k]), float(ds.L1_hi[k]))} | "
-                       f"{float(ds.L1_excess[k]):+.4f} | {_iv(float(ds.KS[k]), float(ds.KS_lo[k]), float(ds.KS_hi[k]))} | "
+            out.append(f"| {lab} | {float(ds.L1[k]):.4f} +- {1.96 * float(ds.L1_se[k]):.4f} | "
+                       f"{float(ds.L1_excess[k]):+.4f} | {float(ds.KS[k]):.4f} +- {1.96 * float(ds.KS_se[k]):.4f} | "
                        f"{ps:.3f} ({(float(ds.P_small_data) - ps) / se_p:+.1f}) | "
                        f"{ts:.3f} ({(float(ds.tail_rate_data[0]) - ts) / se_t:+.1f}) |")
         bits = []
@@ -382,7 +382,7 @@ def main(argv=None) -> int:
     ap.add_argument("--resolve", action="store_true", help="solve again even where a solution file exists")
     ap.add_argument("--solve-only", action="store_true")
     ap.add_argument("--quick", action="store_true", help="4 packings of 256 grains at p = 1e-3, small solves")
-    ap.add_argument("--aniso", default=None, help="anisotropic packings (default: data/packings/aniso_*.nc, the first)")
+    ap.add_argument("--aniso", default=None, help="anisotropic packings (default: data/packings/aniso_*.nc, the first; 'none': skip)")
     ap.add_argument("--aniso-grains", type=int, default=100_000)
     ap.add_argument("--aniso-only", action="store_true")
     args = ap.parse_args(argv)
@@ -405,6 +405,8 @@ def main(argv=None) -> int:
                     if (Path(args.packings) / f"p{p}.nc").exists()}
         n_boot, name = args.boot, "jammed_packings"
         aniso = Path(args.aniso) if args.aniso else next(iter(sorted(Path(args.packings).glob("aniso_*.nc"))), None)
+        if args.aniso == "none":
+            aniso = None
         if aniso is not None:
             a_sum, a_lines, a_cmp = anisotropic(aniso, args.aniso_grains, args.seed, n_boot)
             (out / "jammed_anisotropic.json").write_text(json.dumps(a_sum, indent=1))
@@ -447,7 +449,12 @@ def main(argv=None) -> int:
                     f"{f['frac_gap_below_excl']:.4f} | {pz} |")
     text += ["", "## Structure factor or fabric: L1 between the solutions' own P_f", ""]
     text += [f"- {k}: {v:.4f}" for k, v in dist.items()]
-    text += ["", "## Against the theory (bootstrap over packings, 95 % intervals; (data - sol)/SE in brackets)", "",
+    text += ["", "## Against the theory", "",
+             "Bootstrap over packings (" + str(n_boot) + " replicas): the data's 95 % percentile intervals in brackets; "
+             "L1 and KS with 1.96 bootstrap SE (their basic 95 % intervals are in the .nc file); L1 - floor: the L1 "
+             "beyond what sampling noise alone makes; (data - sol)/SE: the miss in the data's standard errors "
+             "(the solutions' own Monte Carlo error, ~1e-3 in P_f(f<0.1), is not in it).  'closest': the paired "
+             "bootstrap z of the best solution against the runner-up.", "",
              table_markdown(cmp), "", "Figures: " + ", ".join(f"`{Path(x).relative_to(ROOT) if Path(x).is_relative_to(ROOT) else x}`" for x in figs)]
     (out / f"{name}.md").write_text("\n".join(text) + "\n")
     print("\n".join(text))
