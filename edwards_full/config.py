@@ -128,8 +128,7 @@ _INTEGERS = ("n_grains", "k", "pool_factor", "bank_factor", "max_iter", "min_ite
 CONSTRAINTS: tuple[Constraint, ...] = (
     one_of("method", "METHODS"),
     *(integer(name) for name in _INTEGERS),
-    rule(lambda c: c.n_grains >= 2, lambda c: f"number of grains must be >= 2 (the convergence test compares the "
-                                              f"even and the odd grains), got {c.n_grains}"),
+    rule(lambda c: c.n_grains >= 1, lambda c: f"number of grains must be >= 1, got {c.n_grains}"),
     rule(lambda c: c.k >= 1, lambda c: f"candidates per grain k must be >= 1, got {c.k}"),
     one_of("proposal", "PROPOSALS"),
     rule(lambda c: c.weights in ("jackknife", "plain"),

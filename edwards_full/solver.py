@@ -199,8 +199,14 @@ class Solver(ABC):
 
     @classmethod
     def check_resources(cls, scene: Scene, config: "SolverConfig") -> None:
-        """Refuse a solve that cannot fit in this machine's memory (ResourceError, one line)."""
+        """Refuse a solve that cannot fit in this machine's memory (ResourceError, one line), or whose
+        population is too small for the convergence test (ConfigError).  Not a rule: the sampler's chunks
+        are solvers of any size, one grain included."""
         from .resources import check_memory
+
+        if config.n_grains < 2:
+            raise ConfigError(f"number of grains must be >= 2 for a solve (the convergence test compares the "
+                              f"even and the odd grains), got {config.n_grains}")
 
         check_memory(cls.memory_estimate(scene, config), f"a {config.method} solve of {config.n_grains:,d} grains"
                      + (f" with k = {config.k}" if cls.candidate_loads else ""),

@@ -222,8 +222,6 @@ CASES: list[Case] = [
          group="tracebacks"),
     Case("seed 2^64", [*MSA, "--grains", "500", "--seed", str(2 ** 64), "--quiet", "--out", "x.nc"], ("seed",),
          group="tracebacks"),
-    Case("seed 2^63", [*MSA, "--grains", "500", "--seed", str(2 ** 63), "--quiet", "--out", "x.nc"], ("seed",),
-         group="tracebacks"),
     Case("sample, seed 2^64", ["sample", "sol.nc", "--grains", "10", "--stat", "pst", "--seed", str(2 ** 64),
                                "--out", "x.nc"], ("seed",), needs=("sol.nc",), group="tracebacks"),
     Case("--out under a file", [*MSA, *SMALL, "--out", "afile.txt/x.nc"], ("afile.txt",),

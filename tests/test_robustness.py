@@ -149,12 +149,13 @@ def test_killed_sample_leaves_the_old_file(runner, tmp_path, good_file, small_fu
     os.kill(pid, signal.SIGKILL)
     assert runner.wait(pid, timeout=30)["rc"] == -9
     assert _sha(out) == before and not list(tmp_path.glob("*.part"))
-    # and Ctrl-C: the chunks done go beside --out, exit 130
-    pid = runner.start(argv, tmp_path, err)
-    _wait_for(lambda: err.exists() and "grains/s" in err.read_text())
+    # and Ctrl-C once chunks are running: the chunks done go beside --out, exit 130
+    err2 = tmp_path / "err2.txt"
+    pid = runner.start(argv, tmp_path, err2)
+    _wait_for(lambda: err2.exists() and "grains/s" in err2.read_text())
     os.kill(pid, signal.SIGINT)
     rep = runner.wait(pid, timeout=60)
-    assert rep["rc"] == 130, err.read_text()
+    assert rep["rc"] == 130, err2.read_text()
     assert _sha(out) == before
     with xr.open_dataset(tmp_path / "x.partial.nc") as ds:
         assert int(ds.attrs["partial"]) == 1 and 0 < ds.attrs["n_grains_done"] < 20_000_000
