@@ -53,8 +53,8 @@ def utc_now() -> str:
 
 
 def command_line(argv: Sequence[str] | None = None, prog: str = "edwards-full") -> str:
-    """The command line as a shell would re-run it (``sys.argv[1:]`` when ``argv`` is None)."""
-    return shlex.join([prog, *(sys.argv[1:] if argv is None else argv)])
+    """The command line as a shell would re-run it (``sys.argv[1:]`` when ``argv`` is None; ``prog`` as given)."""
+    return " ".join([prog, shlex.join(sys.argv[1:] if argv is None else argv)]).rstrip()
 
 
 @contextmanager
