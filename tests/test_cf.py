@@ -1,8 +1,8 @@
 """Every file the package writes keeps the CF conventions (tests/cf_check.py says which, with cf-xarray).
 
-Solution files of both methods, a sample file of every built-in statistic, and the stored study files
-(``data/k_bias*.nc``, ``data/pair_correlation.nc``; the k_bias writer itself is checked in
-tests/test_studies.py).  The checker must fail on a file that breaks them (last test).
+Solution files of both methods, a sample file of every built-in statistic, the identity references,
+and the stored study files (``data/k_bias*.nc``, ``data/pair_correlation.nc``; the k_bias writer
+itself is checked in tests/test_studies.py).  The checker must fail on a file that breaks them (last test).
 """
 from __future__ import annotations
 
@@ -35,6 +35,12 @@ def test_sample_files_keep_cf(small_full_path, tmp_path):
         ds = sample(small_full_path, 600, 1, stats=["pst", "pair", "upsilon"], chunk=600, threads=1)
     ds.to_netcdf(tmp_path / "s.nc")
     assert check_file(tmp_path / "s.nc") == []
+
+
+@pytest.mark.parametrize("name", ["full.nc", "msa-1.nc", "sample.nc"])
+def test_stored_reference_files_keep_cf(name):
+    """The identity references (tests/reference: 20 000-grain solutions of both methods, a sample file)."""
+    assert check_file(Path(__file__).resolve().parent / "reference" / name) == []
 
 
 @pytest.mark.parametrize("name,bins", [("k_bias.nc", ["f"]), ("k_bias_stratified.nc", ["f"]),
