@@ -332,10 +332,19 @@ def _band(ax: Axes, ds: xr.Dataset, name: str, x: np.ndarray, y: np.ndarray, col
         return False
     e = np.where(np.isfinite(err[1]), err[1], 0.0)
     lo, hi = y - 2 * e, y + 2 * e
-    if ax.get_yscale() == "log":
-        lo = np.where(lo > 0, lo, np.nan)
+    if ax.get_yscale() == "log":  # a band reaching 0 runs off the bottom of the axis (the limits are set apart)
+        lo = np.where(lo > 0, lo, 1e-300)
     ax.fill_between(x, lo, hi, color=color, alpha=0.3, lw=0, label=label)
     return True
+
+
+def _resolved_floor(ds: xr.Dataset, P: np.ndarray) -> np.ndarray:
+    """P where it is resolved (its Monte Carlo error below a third of it: the part of a semilog axis
+    worth its room), else P."""
+    err = _xy(ds, "P_f_err")
+    if err is None or err[1].shape != P.shape:
+        return _positive(P)
+    return _positive(np.where((err[1] > 0) & (3 * err[1] < P), P, np.nan))  # err = 0: no block saw that bin
 
 
 PF_BAND_LABEL = r"$\pm 2\sigma$ Monte Carlo (batches of grains)"
@@ -406,7 +415,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         kappa = _scalar(ds, "fit_tail_decay")
         ax_log.plot(*tail, "--", color="C3", lw=1.2, label=rf"$e^{{-\kappa f}}$, $\kappa$ = {_fmt(kappa)} (1.5 < f < 4)")
     ax.set_ylim(bottom=0)
-    _log_ylim(ax_log, _positive(P))
+    _log_ylim(ax_log, _resolved_floor(ds, P))
     ax.legend(fontsize=7, loc="lower right", bbox_to_anchor=(1.0, 0.1), frameon=False)
     ax_log.legend(fontsize=7, loc="upper right", frameon=False)
     _pf_inset(ax, f, P, ds, fit)
@@ -930,7 +939,7 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         ins.loglog(f[sel], _positive(P[sel]), ls, color=col, lw=1)
         _tidy_log(ins, "xy")
         low.append(_positive(P[sel]))
-        every.append(_positive(P))
+        every.append(_resolved_floor(ds, P))
         fmax = max(fmax, float(f.max()))
     if fmax > 0:
         for a in (ax, ax_log):
