@@ -20,34 +20,46 @@ import xarray as xr
 from edwards_full import Scene, SolverConfig, solve
 from edwards_full.fixedpoint import l1_distance, pf_histogram
 
-# (row name, paper value or None, how to read it from a dataset)
+def _fit(ds, name: str) -> float:
+    """A fitted value, NaN where the fit is flagged failed (``ok`` = 0: e.g. a degenerate Bessel fit)."""
+    v = ds[name]
+    return float("nan") if str(v.attrs.get("ok", 1)) in ("0", "False") else float(v)
+
+
+def _ptheta_dev(ds) -> float:
+    """max |P_theta - its protocol's target| (files before P_theta_target: against 1)."""
+    target = ds.P_theta_target.values if "P_theta_target" in ds else 1.0
+    return float(np.max(np.abs(ds.P_theta.values - target)))
+
+
+# (row name, paper value or None, how to read it from a dataset); a failed fit reads NaN
 ROWS = [
-    ("Psi_bar Gaussian c", 7.9, lambda ds: float(ds.fit_psi_c)),
-    ("chicago a", 3.28, lambda ds: float(ds.fit_chicago_a)),
-    ("chicago b", 0.85, lambda ds: float(ds.fit_chicago_b)),
-    ("chicago c", 1.56, lambda ds: float(ds.fit_chicago_c)),
-    ("chicago d", 1.56, lambda ds: float(ds.fit_chicago_d)),
-    ("P_f(0) from the fit, a(1-b)", 0.49, lambda ds: float(ds.fit_chicago_P0)),
+    ("Psi_bar Gaussian c", 7.9, lambda ds: _fit(ds, "fit_psi_c")),
+    ("chicago a", 3.28, lambda ds: _fit(ds, "fit_chicago_a")),
+    ("chicago b", 0.85, lambda ds: _fit(ds, "fit_chicago_b")),
+    ("chicago c", 1.56, lambda ds: _fit(ds, "fit_chicago_c")),
+    ("chicago d", 1.56, lambda ds: _fit(ds, "fit_chicago_d")),
+    ("P_f(0) from the fit, a(1-b)", 0.49, lambda ds: _fit(ds, "fit_chicago_P0")),
     ("P_f(0) of the estimate", 0.49, lambda ds: float(ds.P_f[0])),
     ("peak of P_f (f)", 0.9, lambda ds: float(ds.f.values[int(np.argmax(ds.P_f.values))])),
-    ("tail decay (count-weighted fit, 1.5<f<4)", 1.6, lambda ds: float(ds.fit_tail_decay)),
-    ("power law below f=1 (0.2<f<0.9)", 0.3, lambda ds: float(ds.fit_powerlaw_alpha)),
-    ("Bessel a1 (a0=2)", -2.0, lambda ds: float(ds.fit_bessel_a1)),
-    ("Bessel a2", 11.0, lambda ds: float(ds.fit_bessel_a2)),
-    ("Bessel beta_x", np.pi / 2, lambda ds: float(ds.fit_bessel_beta)),
-    ("P_w alpha (rotation 0)", 3.0, lambda ds: float(ds.fit_pw_alpha)),
-    ("P_w beta (rotation 0)", 4.0, lambda ds: float(ds.fit_pw_beta)),
+    ("tail decay (count-weighted fit, 1.5<f<4)", 1.6, lambda ds: _fit(ds, "fit_tail_decay")),
+    ("power law below f=1 (0.2<f<0.9)", 0.3, lambda ds: _fit(ds, "fit_powerlaw_alpha")),
+    ("Bessel a1 (a0=2)", -2.0, lambda ds: _fit(ds, "fit_bessel_a1")),
+    ("Bessel a2", 11.0, lambda ds: _fit(ds, "fit_bessel_a2")),
+    ("Bessel beta_x", np.pi / 2, lambda ds: _fit(ds, "fit_bessel_beta")),
+    ("P_w alpha (rotation 0)", 3.0, lambda ds: _fit(ds, "fit_pw_alpha")),
+    ("P_w beta (rotation 0)", 4.0, lambda ds: _fit(ds, "fit_pw_beta")),
     ("<w_x>/<F_x>", 2.0, lambda ds: float(ds.ratio_wx_Fx)),
     ("P_w(0) rotation 0", 0.0, lambda ds: float(ds.P_w.sel(rotation=0.0, method="nearest")[0])),
     ("P_w(0) rotation pi/6", None, lambda ds: float(ds.P_w.sel(rotation=np.pi / 6, method="nearest")[0])),
     ("P_w(0) rotation pi/4", None, lambda ds: float(ds.P_w.sel(rotation=np.pi / 4, method="nearest")[0])),
-    ("P_st t exponent p", 4.0, lambda ds: float(ds.fit_pst_p)),
-    ("P_st t decay q", 5.0, lambda ds: float(ds.fit_pst_q)),
-    ("P_st s Gaussian c", 7.9, lambda ds: float(ds.fit_pst_c)),
+    ("P_st t exponent p", 4.0, lambda ds: _fit(ds, "fit_pst_p")),
+    ("P_st t decay q", 5.0, lambda ds: _fit(ds, "fit_pst_q")),
+    ("P_st s Gaussian c", 7.9, lambda ds: _fit(ds, "fit_pst_c")),
     ("<F> at t=1", 0.39, lambda ds: float(ds.mean_F_t1)),
     ("flat-rescale growth per iteration", None, lambda ds: float(np.nanmean(ds.growth.values[-4:]))
      if "growth" in ds else float("nan")),
-    ("max |P_theta - 1| (stable grains)", 0.0, lambda ds: float(np.max(np.abs(ds.P_theta.values - 1)))),
+    ("max |P_theta - its protocol's target|", 0.0, _ptheta_dev),
     ("iterations to convergence", None, lambda ds: float(ds.attrs["converged_at"])),
     ("wall seconds to convergence", None,
      lambda ds: float(ds.wall_time.values[max(int(ds.attrs["converged_at"]), 0)])),

@@ -60,3 +60,35 @@ def test_git_commit_names_the_checkout():
         assert commit.split("+")[0] == head
     else:
         assert commit == ""
+
+
+def test_two_runs_of_one_seed_differ_only_in_the_per_run_attributes(tmp_path):
+    """Same seed twice: identical files once the run's provenance (provenance.PER_RUN) and wall time are
+    dropped; the provenance itself is there in both."""
+    import time
+    import warnings
+
+    from xarray.testing import assert_identical
+
+    from edwards_full import solve
+
+    cfg = SolverConfig(method="msa-1", n_grains=1500, max_iter=6, min_iter=6)
+    paths = []
+    for i in range(2):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            solve(Scene(), cfg, seed=4).to_netcdf(tmp_path / f"{i}.nc")
+        paths.append(tmp_path / f"{i}.nc")
+        time.sleep(1.1)  # a different second: date_created and history differ
+    ds = []
+    for p in paths:
+        with xr.open_dataset(p, engine="netcdf4") as d:
+            ds.append(d.load())
+    assert ds[0].attrs["date_created"] != ds[1].attrs["date_created"]
+    stripped = []
+    for d in ds:
+        d = d.drop_vars("wall_time")
+        for a in provenance.PER_RUN:
+            d.attrs.pop(a)
+        stripped.append(d)
+    assert_identical(stripped[0], stripped[1])
