@@ -13,7 +13,7 @@ extra attributes.
 """
 from __future__ import annotations
 
-from functools import cached_property
+from functools import cached_property, lru_cache
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -103,11 +103,18 @@ def theta_target(scene: "Scene", n_grains: int, seed: int) -> tuple[np.ndarray, 
     """
     if scene.protocol == "paper":
         return np.ones(N_THETA_BINS), np.zeros(N_THETA_BINS)
+    n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
+    target, err = _exact_theta_target(scene, n, int(seed))
+    return target.copy(), err.copy()
+
+
+@lru_cache(maxsize=8)
+def _exact_theta_target(scene: "Scene", n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    # kept: every solve of one scene and seed at one size has the same target (a sweep, a test session)
     from .fabric import sample_fabric
     from .statics import solve_grains
 
-    n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
-    theta = sample_fabric(scene.fabric, n, np.random.default_rng(np.random.SeedSequence([int(seed), 11])))
+    theta = sample_fabric(scene.fabric, n, np.random.default_rng(np.random.SeedSequence([seed, 11])))
     stable = solve_grains(theta).stable
     _, target, err = _theta_ratio(theta[stable], scene)
     return target, err
@@ -157,7 +164,7 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
     t_rep = np.repeat(o.sample.t.ravel(), 4)
-    P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES)
+    P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES, n_eff=o.pdf_f[2])
     return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
             **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),

@@ -111,7 +111,8 @@ def pdf_f(sample, f_edges: np.ndarray, bandwidth_factor: float = 1.0) -> tuple[n
     return P, mean, n_eff
 
 
-def pdf_f_error(sample, f_edges: np.ndarray, n_grains: int, batches: int = 10) -> np.ndarray:
+def pdf_f_error(sample, f_edges: np.ndarray, n_grains: int, batches: int = 10,
+                n_eff: float | None = None) -> np.ndarray:
     """Monte Carlo standard error of :func:`pdf_f` by batch means over blocks of grains.
 
     The grains are split into ``batches`` blocks by their index in the solver's population (row
@@ -128,13 +129,16 @@ def pdf_f_error(sample, f_edges: np.ndarray, n_grains: int, batches: int = 10) -
     n_grains : int
         Grains of the solver's population.
     batches : int
+    n_eff : float, optional
+        The whole sample's Kish size (:func:`pdf_f`'s third value), if already computed.
 
     Returns
     -------
     ndarray, shape (b,)
         NaN where fewer than 2 blocks hold grains.
     """
-    _, _, n_eff = pdf_f(sample, f_edges)
+    if n_eff is None:
+        _, _, n_eff = pdf_f(sample, f_edges)
     block = (np.arange(sample.n) % max(int(n_grains), 1)) * batches // max(int(n_grains), 1)
     rows = []
     for b in range(batches):
