@@ -86,11 +86,11 @@ def api_call(func: str, *args: Any, **kwargs: Any) -> str:
     return f"edwards_full.{func}({', '.join(parts)})"
 
 
-@lru_cache(maxsize=1)
 def git_commit() -> str:
     """The commit of the checkout the package runs from (``+dirty`` if tracked files changed), else ''.
 
     Empty for an installed package (no ``.git`` beside it) or when git is missing; never raises.
+    Asked anew for every file (two git calls, milliseconds): a long session may span commits.
     """
     root = Path(__file__).resolve().parent.parent
     if not (root / ".git").exists():
