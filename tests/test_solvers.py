@@ -88,8 +88,14 @@ def test_paper_protocol_flattens_the_stable_angle_law():
     p = sol.dataset.P_theta.values
     # 32 bins of 4 * 200 000 angles: 0.6 % noise per bin; flat within 2 % everywhere
     assert np.max(np.abs(p - 1)) < 0.02
-    exact = solve(Scene(), SolverConfig(method="msa-1", n_grains=50_000), seed=3).dataset.P_theta.values
+    ds = solve(Scene(), SolverConfig(method="msa-1", n_grains=50_000), seed=3).dataset
+    exact = ds.P_theta.values
     assert np.max(np.abs(exact - 1)) > 0.05  # the exact fabric has its exclusion notches
+    # ... and follows its own target, the fabric's stable grains as drawn (an independent draw): every bin
+    # within 4 combined sigma (32 bins: a false alarm about 0.2 % of the time if the sigmas were exact)
+    sigma = np.hypot(ds.P_theta_err.values, ds.P_theta_target_err.values)
+    assert np.all(np.abs(exact - ds.P_theta_target.values) < 4 * sigma)
+    assert np.max(np.abs(exact - 1) / sigma) > 10  # the flat line is no target for the exact protocol
 
 
 def test_full_converges_with_healthy_weights(full):
