@@ -170,8 +170,10 @@ BOUNDS_DIM = "nv"
 
 
 def _bounds_entry(n: Name) -> Name:
-    return Name(f"{n.name}_bounds", (n.name, BOUNDS_DIM), f"bin edges of {n.name} (lower, upper)", n.units,
-                coord=True, grid=f"the edges of the bins of {n.name} (CF bounds)")
+    # no units: CF bounds take their coordinate's (xarray drops them on writing, so a file and the Dataset
+    # that wrote it would differ)
+    return Name(f"{n.name}_bounds", (n.name, BOUNDS_DIM), f"bin edges of {n.name} (lower, upper)", "",
+                coord=True, grid=f"the edges of the bins of {n.name} (CF bounds: in {n.name}'s units)")
 
 
 def _with_bounds(groups: tuple[Group, ...]) -> tuple[Group, ...]:
@@ -462,7 +464,8 @@ def variable(name: str, data, fmt: Mapping[str, Any] | None = None, **attrs) -> 
     long_name = e.long_name.format(**fmt) if fmt else e.long_name
     # CF: no fill value on a coordinate (xarray would give every float one)
     encoding = {"_FillValue": None} if e.coord else {}
-    return xr.Variable(e.dims, np.asarray(data), attrs={"long_name": long_name, "units": e.units, **e.attrs, **attrs},
+    units = {"units": e.units} if e.units else {}  # (a bounds variable has its coordinate's)
+    return xr.Variable(e.dims, np.asarray(data), attrs={"long_name": long_name, **units, **e.attrs, **attrs},
                        encoding=encoding)
 
 

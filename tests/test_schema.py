@@ -32,7 +32,7 @@ def _check_against_table(ds, file: str, fmt=None) -> None:
         assert v.dims == e.dims, name
         long_name = e.long_name.format(**fmt) if fmt and "{" in e.long_name and e.dims == ("iteration",) \
             else e.long_name
-        assert v.attrs["long_name"] == long_name and v.attrs["units"] == e.units, name
+        assert v.attrs["long_name"] == long_name and v.attrs.get("units", "") == e.units, name  # bounds: none
         assert (name in ds.coords) == e.coord, name
         for k, val in e.attrs.items():
             assert v.attrs[k] == val, (name, k)
