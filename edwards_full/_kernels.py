@@ -4,9 +4,13 @@ The full solver's iteration touches 4 k contacts per grain twice: once to
 weigh the candidates (forces, proposal density, log P lookups), once to bin
 the weighted contacts into the next density.  In numpy each of those steps
 is a pass over a (chunk, k, 4) temporary; numba fuses them into one pass per
-grain and spreads the grains over the cores.  The random numbers are still
-drawn by the solver's numpy ``Generator`` in the same order, so a run with and
-without the kernels is the same computation, equal to rounding (tested).
+grain and spreads the grains over the cores.  The fused step (the default:
+:func:`fused_candidates`, :func:`bin_step`) and the MSTE's pool (:func:`msa_pool`)
+draw their random numbers in the kernel from counter streams (:func:`_u01`,
+SplitMix64 of a key drawn by the solver's numpy ``Generator`` plus the draw's
+index), which the numpy twins in :mod:`edwards_full.kernels` reproduce; the other
+kernels take draws made by the Generator in the same order as numpy.  Either way a
+run with and without the kernels is the same computation, equal to rounding (tested).
 
 Histograms are summed in a fixed number of grain blocks (:data:`BLOCKS`),
 whatever the number of threads, so results do not depend on it.
@@ -42,6 +46,18 @@ def single_thread() -> None:
     """Run this thread's kernels on one numba thread (numba's setting is thread-local)."""
     if AVAILABLE:
         _nb.set_num_threads(1)
+
+
+def get_thread_count() -> int:
+    return int(_nb.get_num_threads())
+
+
+def set_thread_count(n: int) -> None:
+    _nb.set_num_threads(int(n))
+
+
+def max_thread_count() -> int:
+    return int(_nb.config.NUMBA_NUM_THREADS)
 
 
 def concurrent_calls_safe() -> bool:
@@ -227,6 +243,43 @@ def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out
                     hist_out[blk, int(x) + rows[i, b] * (n_x + 1)] += w
                 sums_out[blk, 0] += 4.0 * w
                 sums_out[blk, 1] += 4.0 * w * w
+
+
+@_serial
+def sort_order(x, lo, hi, order_out, count):  # pragma: no cover - compiled
+    """The order that sorts ``x`` (all within [lo, hi]) ascending, by one bucket pass: ``order_out`` (m,).
+
+    One bucket per value (``count`` (m + 1,) int64 scratch), then an insertion sort within each
+    bucket (about one element): O(m) against argsort's O(m log m).  Equal values keep their input
+    order; for distinct values the order is the only one, argsort's.
+    """
+    m = x.size
+    scale = m / (hi - lo)
+    count[:] = 0
+    for i in range(m):
+        b = int((x[i] - lo) * scale)
+        b = min(max(b, 0), m - 1)
+        count[b + 1] += 1
+    for b in range(m):
+        count[b + 1] += count[b]
+    for i in range(m):
+        b = int((x[i] - lo) * scale)
+        b = min(max(b, 0), m - 1)
+        order_out[count[b]] = i
+        count[b] += 1
+    # count[b] is now the end of bucket b; its start is the previous bucket's end
+    start = 0
+    for b in range(m):
+        end = count[b]
+        for p in range(start + 1, end):  # insertion sort of the bucket
+            v = order_out[p]
+            xv = x[v]
+            q = p - 1
+            while q >= start and x[order_out[q]] > xv:
+                order_out[q + 1] = order_out[q]
+                q -= 1
+            order_out[q + 1] = v
+        start = end
 
 
 @_jit
@@ -547,3 +600,194 @@ def upsilon_sums(s, t, W, c, d, rows, flat, n_x, inv_sdx, x_last, tail_slope, in
                 cell = a * nt + b
                 hist_out[blk, cell * (nl + 2) + li] += w
                 slog_out[blk, cell] += w * logu
+
+
+# -- counter-based random numbers: every candidate's draws from its own stream --------------------------
+#: the SplitMix64 constants (Steele, Lea & Flood 2014): the Weyl increment and the output mix
+GOLDEN = np.uint64(0x9E3779B97F4A7C15)
+MIX1 = np.uint64(0xBF58476D1CE4E5B9)
+MIX2 = np.uint64(0x94D049BB133111EB)
+_S30, _S27, _S31, _S11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+TWO_M53 = 2.0 ** -53
+#: draws a candidate's stream holds: slot 0 places s, 1 draws u from the table, 2 its tail
+STREAM = 4
+
+
+@_inline
+def _u01(key, ctr):  # pragma: no cover - compiled
+    """Uniform on (0, 1) at position ``ctr`` of the stream ``key``: SplitMix64's output of key + ctr golden."""
+    z = key + np.uint64(ctr) * GOLDEN
+    z = (z ^ (z >> _S30)) * MIX1
+    z = (z ^ (z >> _S27)) * MIX2
+    z = z ^ (z >> _S31)
+    return (float(z >> _S11) + 0.5) * TWO_M53
+
+
+@_jit
+def fused_candidates(key, s_lo, width, c, d, rows, knots, log_dens, b_tail, flat, n_x, inv_sdx, x_last,
+                     tail_slope, inv_scale, log_scale, power, strata, jack, s_out, t_out, w_out, logw_out, ess_out,
+                     sums_out):  # pragma: no cover - compiled
+    """The full solver's pass 1 and its weights in one pass per grain (``kernels.fused_candidates``).
+
+    Per candidate j of grain i, from the stream positions (i k + j) :data:`STREAM` + 0, 1, 2: s on
+    the stable interval, u = t G from the tabulated law (``knots``, ``log_dens``, ``b_tail``:
+    :func:`edwards_full.proposals.tabulate_mixture`); the forces, the four log P lookups and
+    log w = power sum log P + log(t / 2) - log q(t | s), q(t | s) = q_u(t G) G.  Per grain: the
+    weights normalised, their Kish ESS fraction, the jackknife (``jack``).  Per fixed grain block
+    ``sums_out`` (BLOCKS, 5): sum W t, W t^2, W u, W u^2 (u = t G), and the non-finite log weights.
+    """
+    n, k = s_out.shape
+    nb = sums_out.shape[0]
+    n_seg = knots.size
+    last = n_x - 1.000001
+    for blk in prange(nb):
+        lo_g, hi_g = _block(n, nb, blk)
+        Gs = np.empty(k)
+        for i in range(lo_g, hi_g):
+            c0, c1, c2, c3 = c[i, 0], c[i, 1], c[i, 2], c[i, 3]
+            d0, d1, d2, d3 = d[i, 0], d[i, 1], d[i, 2], d[i, 3]
+            r0, r1, r2, r3 = rows[i, 0] * n_x, rows[i, 1] * n_x, rows[i, 2] * n_x, rows[i, 3] * n_x
+            lo_i, w_i = s_lo[i], width[i]
+            mx = -np.inf
+            for j in range(k):
+                base = (i * k + j) * STREAM
+                r = _u01(key, base)
+                if strata == 1:
+                    s = lo_i + r * w_i
+                else:
+                    s = lo_i + (((j % strata) + r) / strata) * w_i
+                y = _u01(key, base + 1) * n_seg
+                seg = min(int(y), n_seg - 1)
+                if seg < n_seg - 1:
+                    u = knots[seg] + (y - seg) * (knots[seg + 1] - knots[seg])
+                    lq = log_dens[seg]
+                else:  # the exponential tail
+                    ex = -math.log(_u01(key, base + 2)) / b_tail
+                    u = knots[seg] + ex
+                    lq = log_dens[seg] - b_tail * ex
+                g0 = 0.5 * (c0 + s * d0)
+                g1 = 0.5 * (c1 + s * d1)
+                g2 = 0.5 * (c2 + s * d2)
+                g3 = 0.5 * (c3 + s * d3)
+                G = g0 + g1 + g2 + g3
+                lu = math.log(u)
+                lG = math.log(G)
+                t = u / G
+                lp = (_log_p(t * g0, r0, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g1, r1, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g2, r2, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lp += (_log_p(t * g3, r3, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale)
+                lw = power * lp + (LOG_HALF + lu - lG) - (lq + lG)
+                if not math.isfinite(lw):
+                    sums_out[blk, 4] += 1.0
+                s_out[i, j] = s
+                t_out[i, j] = t
+                Gs[j] = G
+                logw_out[i, j] = lw
+                if lw > mx:
+                    mx = lw
+            # the weights within the grain (as weights.normalise_log_weights), then the jackknife
+            S = 0.0
+            for j in range(k):
+                z = logw_out[i, j] - mx
+                e = 0.0 if z < -500.0 else math.exp(z)
+                w_out[i, j] = e
+                S += e
+            q = 0.0
+            for j in range(k):
+                w_out[i, j] /= S
+                q += w_out[i, j] * w_out[i, j]
+            ess_out[i] = 1.0 / (q * k)
+            if jack:
+                S = 0.0
+                wmax = 0.0
+                for j in range(k):
+                    S += w_out[i, j]
+                    if w_out[i, j] > wmax:
+                        wmax = w_out[i, j]
+                if wmax > 0.5 * S:
+                    for j in range(k):
+                        w_out[i, j] /= S
+                else:
+                    A = 0.0
+                    for j in range(k):
+                        A += 1.0 / (S - w_out[i, j])
+                    for j in range(k):
+                        wj = w_out[i, j]
+                        w_out[i, j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
+            for j in range(k):
+                w = w_out[i, j]
+                tj = t_out[i, j]
+                u = tj * Gs[j]
+                sums_out[blk, 0] += w * tj
+                sums_out[blk, 1] += w * tj * tj
+                sums_out[blk, 2] += w * u
+                sums_out[blk, 3] += w * u * u
+
+
+@_jit
+def bin_step(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, pf_inv_dx, pf_n, hist_out, pf_out,
+             sums_out):  # pragma: no cover - compiled
+    """Pass 2 and the driver's residual histogram in one pass (``kernels.bin_step``).
+
+    Every candidate's four contacts F = t (c + s d) / 2 into the density grid (as
+    :func:`bin_contacts`, ``hist_out`` (BLOCKS, n_cells)) and, at f = F inv_scale, into the
+    residual's histogram of the even and the odd grains (``pf_out`` (BLOCKS, 2 (pf_n + 1)), bins
+    of 1 / pf_inv_dx, the last of each half the mass beyond); ``sums_out`` (BLOCKS, 4): sum w,
+    sum w^2 over contacts, sum W t and sum W t s over candidates (the mean loads).
+    """
+    n, k = s.shape
+    nb = hist_out.shape[0]
+    for blk in prange(nb):
+        lo, hi = _block(n, nb, blk)
+        for i in range(lo, hi):
+            half = (i % 2) * (pf_n + 1)
+            for j in range(k):
+                w = W[i, j]
+                sj = s[i, j]
+                tj = t[i, j]
+                for b in range(4):
+                    F = tj * (0.5 * (c[i, b] + sj * d[i, b]))
+                    f = F * inv_scale
+                    x = f * inv_dx
+                    if x > n_x:
+                        x = n_x
+                    hist_out[blk, int(x) + rows[i, b] * (n_x + 1)] += w
+                    y = f * pf_inv_dx
+                    if y > pf_n:
+                        y = pf_n
+                    pf_out[blk, int(y) + half] += w
+                sums_out[blk, 0] += 4.0 * w
+                sums_out[blk, 1] += 4.0 * w * w
+                sums_out[blk, 2] += w * tj
+                sums_out[blk, 3] += w * tj * sj
+
+
+@_jit
+def msa_pool(key, X, Y, shared, nb, wx_out, wy_out, s_out, tsum_out):  # pragma: no cover - compiled
+    """The MSTE's pool of attempted loads from counter streams (``kernels.msa_pool``), unsorted.
+
+    Element p draws the contacts i_m = floor(u_m n) from the stream positions 4 p + m (m = 0..3):
+    w_x = X[i_0] + X[i_1]; w_y = Y[i_1] + Y[i_2] (method 2, ``shared``: contact i_1 in both
+    hemispheres) or Y[i_2] + Y[i_3] (method 1); s = (w_x - w_y) / (w_x + w_y).  ``nb`` fixed blocks.
+    """
+    m = s_out.size
+    n = X.size
+    for blk in prange(nb):
+        lo, hi = _block(m, nb, blk)
+        for p in range(lo, hi):
+            base = 4 * p
+            i0 = min(int(_u01(key, base) * n), n - 1)
+            i1 = min(int(_u01(key, base + 1) * n), n - 1)
+            i2 = min(int(_u01(key, base + 2) * n), n - 1)
+            wx = X[i0] + X[i1]
+            if shared:
+                wy = Y[i1] + Y[i2]
+            else:
+                i3 = min(int(_u01(key, base + 3) * n), n - 1)
+                wy = Y[i2] + Y[i3]
+            ts = wx + wy
+            wx_out[p] = wx
+            wy_out[p] = wy
+            tsum_out[p] = ts
+            s_out[p] = (wx - wy) / ts

@@ -79,7 +79,7 @@ def theta_law(sample: "GrainSample", scene: "Scene") -> tuple[np.ndarray, np.nda
     ratio : ndarray, shape (N_THETA_BINS,)
         On :func:`theta_edges`.
     """
-    c, ratio, _ = _theta_ratio(sample.theta, scene)
+    c, ratio, _ = _theta_ratio(sample.contact_angles(), scene)
     return c, ratio
 
 
@@ -103,6 +103,8 @@ def theta_target(scene: "Scene", n_grains: int, seed: int) -> tuple[np.ndarray, 
     """
     if scene.protocol == "paper":
         return np.ones(N_THETA_BINS), np.zeros(N_THETA_BINS)
+    if scene.is_mixed:  # the four-contact draw below is not a mix's fabric: no target rather than a wrong one
+        return np.full(N_THETA_BINS, np.nan), np.full(N_THETA_BINS, np.nan)
     n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
     target, err = _exact_theta_target(scene, n, int(seed))
     return target.copy(), err.copy()
@@ -163,7 +165,7 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_f, _, _ = o.pdf_f
     P_fx, _, _ = o.pdf_fx
     F, _, wc = o.sample.contacts()
-    t_rep = np.repeat(o.sample.t.ravel(), 4)
+    t_rep = o.sample.contact_t()
     P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES, n_eff=o.pdf_f[2])
     return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
             **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
@@ -193,11 +195,29 @@ def _fabric(o: _Observed) -> dict[str, xr.Variable]:
     # exact protocol: the pooled iterations repeat the population's grains, so count each once (the paper
     # protocol draws its grains afresh from the bank of attempted angles every iteration)
     repeats = max(o.sample.n / o.config.n_grains, 1.0) if o.scene.protocol == "exact" else 1.0
-    th_c, p_th, err = _theta_ratio(o.sample.theta, o.scene, repeats=repeats)
+    th_c, p_th, err = _theta_ratio(o.sample.contact_angles(), o.scene, repeats=repeats)
     target, target_err = theta_target(o.scene, o.config.n_grains, o.sol.seed)
     return {**binned("theta_red", theta_edges(o.scene), th_c), "P_theta": variable("P_theta", p_th),
             "P_theta_err": variable("P_theta_err", err), "P_theta_target": variable("P_theta_target", target),
             "P_theta_target_err": variable("P_theta_target_err", target_err)}
+
+
+def _coordination(o: _Observed) -> dict[str, xr.Variable]:
+    """Per-z outputs, where the solver has them (:meth:`edwards_full.solver.Solver.per_z_outputs`)."""
+    per = o.sol.solver.per_z_outputs(o.res.pooled)
+    if per is None:
+        return {}
+    zs = list(per["mean_force"])
+    edges = GRIDS["f_edges"]
+    hist = o.sample.force_halves_by_z(edges.size - 1, 1.0 / (edges[1] - edges[0])).sum(axis=1)  # (n_z, nb + 1)
+    P_f_z = hist[:, :-1] / (hist.sum(axis=1, keepdims=True) * np.diff(edges))
+    counts = o.sol.solver.grains.counts
+    return {"z": variable("z", np.array(zs, dtype=np.int64)),
+            "P_z": variable("P_z", np.array([per["coordination"][z] for z in zs])),
+            "n_grains_z": variable("n_grains_z", np.array([counts[z] for z in zs], dtype=np.int64)),
+            "P_f_z": variable("P_f_z", P_f_z),
+            "mean_F_ratio_z": variable("mean_F_ratio_z", np.array([per["mean_force"][z] for z in zs])),
+            "ess_z": variable("ess_z", np.array([per["ess"][z] for z in zs]))}
 
 
 def _law(o: _Observed) -> dict[str, xr.Variable]:
@@ -289,7 +309,7 @@ def _attrs(o: _Observed) -> dict[str, Any]:
 
 
 #: the groups, in the order of schema.SOLUTION
-GROUPS = (_forces, _loads, _grain_factor, _fabric, _law, _fits, _history)
+GROUPS = (_forces, _loads, _grain_factor, _fabric, _coordination, _law, _fits, _history)
 
 
 def build_dataset(sol: "Solution") -> xr.Dataset:

@@ -13,6 +13,8 @@ from __future__ import annotations
 __all__ = [
     # bad input
     "SceneError", "ConfigError", "NotASolutionError", "SamplingError", "DaskUnavailableError", "UsageError",
+    "CheckpointError", "ResourceError", "OutputError",
+    "SweepError",
     # the numerics
     "SolverFailure", "StressControlError",
     # diagnostics of a result that was kept
@@ -43,12 +45,26 @@ class DaskUnavailableError(SamplingError):
     """``workers`` / ``scheduler`` was given but dask.distributed is not installed."""
 
 
+class CheckpointError(ValueError):
+    """A checkpoint cannot be resumed from: missing, not a checkpoint, damaged, or of another run."""
+
+
+class ResourceError(ConfigError):
+    """A solve or sample needs more memory than this machine has (refused before allocating)."""
+
+
+class OutputError(OSError):
+    """An output could not be written (a full disk, a file-size limit); nothing was replaced."""
+class SweepError(ValueError):
+    """A sweep specification that cannot run: unknown field, empty axis, a value a scene or the settings refuse."""
+
+
 class UsageError(Exception):
     """A bad command-line argument: reported in one line, exit status 2."""
 
 
 #: the errors a bad input raises: the command line reports them in one line with exit status 2
-INPUT_ERRORS = (SceneError, ConfigError, NotASolutionError, SamplingError)
+INPUT_ERRORS = (SceneError, ConfigError, NotASolutionError, SamplingError, CheckpointError)
 
 
 # -- the numerics -------------------------------------------------------------------------------
@@ -105,3 +121,15 @@ class KBiasWarning(RuntimeWarning):
 
 class WeightDegeneracyWarning(RuntimeWarning):
     """The importance weights collapsed onto few candidates (mean per-grain ESS below 30 %)."""
+
+
+# -- measured contact forces and packings (edwards_full.contacts, edwards_full.packings) -------------------
+class ContactsError(ValueError):
+    """A contact-force file that cannot be read as forces (missing column, negative force, ...): one line."""
+
+
+class PackingError(RuntimeError):
+    """The packing engine (LAMMPS) is missing, or a packing could not be made within the redraw budget."""
+
+
+__all__ += ["ContactsError", "PackingError"]

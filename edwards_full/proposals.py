@@ -9,9 +9,11 @@ exp(-kappa t G / 2), G = sum_beta g_beta, kappa the current tail rate; a proposa
 heavier than that keeps the weights bounded.
 
 A proposal is one class with ``draw(state, G, rng, tilt) -> (t, log q)`` plus one registry entry.
-One that the compiled pass 1 covers also gives its raw draws and parameters
-(:meth:`Mixture.raw_draws`, :meth:`Mixture.fused_params`): the numpy path transforms the same
-raw draws, so both paths draw the same numbers in the same order.
+A law in u = t G that is a two-Gamma mixture gives its parameters (:meth:`Proposal.fused_params`):
+the fused step (the default under a flat rescale) draws u from its tabulation
+(:func:`tabulate_mixture`) with counter streams and weighs with the table's exact density.  Under
+a tilt, the numpy path draws from the Generator; the compiled pass 1 there takes the same raw draws
+(:meth:`Mixture.raw_draws`), so both paths draw the same numbers in the same order.
 """
 from __future__ import annotations
 
@@ -25,7 +27,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .full import FullState
 
 __all__ = ["Proposal", "RayGamma", "LightTail", "FittedGamma", "Mixture", "PROPOSALS", "proposal_for",
-           "draw_s_positions", "s_of_positions", "tilt_rate"]
+           "draw_s_positions", "s_of_positions", "tilt_rate", "tabulate_mixture", "TABLE_SEGMENTS"]
 
 
 # -- s: the position on the stable interval --------------------------------------------------------------
@@ -59,6 +61,50 @@ def _log_gamma_pdf(x, a, b):
     return a * np.log(b) + (a - 1.0) * np.log(x) - b * x - special.gammaln(a)
 
 
+# -- the fused step's tabulated law in u ---------------------------------------------------------------------
+#: segments of the tabulated proposal of the fused step (:func:`tabulate_mixture`)
+TABLE_SEGMENTS = 1024
+
+
+def tabulate_mixture(a1: float, b1: float, a2: float, b2: float, eps: float,
+                     m: int = TABLE_SEGMENTS) -> tuple[np.ndarray, np.ndarray, float]:
+    """The two-Gamma mixture in u, tabulated: the law the fused step draws u from, and its exact density.
+
+    ``m`` segments of probability 1/m each: segment i < m - 1 uniform on [knots[i], knots[i + 1]]
+    (knots at the mixture's quantiles i / m, found on a fine grid: their accuracy does not matter,
+    the law is defined by the knots used), the last an exponential tail of rate ``b2`` (the heavy
+    component's) beyond knots[-1], so the tail stays heavier than the target's.  A draw costs one
+    uniform and a table read, its log density a table read: no Gamma rejection loop and no
+    log-sum-exp per candidate.  Importance weights with this density are exact for this law, so the
+    fixed point is the same; the table follows the mixture to within its segments' curvature (ESS
+    alike).
+
+    Returns
+    -------
+    knots : ndarray, shape (m,)
+        knots[0] = 0, increasing.
+    log_density : ndarray, shape (m,)
+        log of the density on segment i (i < m - 1); the last entry its value at the tail's start.
+    b_tail : float
+    """
+    p = np.arange(m) / m
+    lo = min(special.gammaincinv(a1, 1e-9) / b1, special.gammaincinv(a2, 1e-9) / b2)
+    hi = max(special.gammaincinv(a1, 1 - 1e-12) / b1, special.gammaincinv(a2, 1 - 1e-12) / b2)
+    x = np.concatenate([[0.0], np.geomspace(lo, hi, 16_384)])
+    cdf = (1.0 - eps) * special.gammainc(a1, b1 * x) + eps * special.gammainc(a2, b2 * x)
+    knots = np.interp(p, cdf, x)
+    knots[0] = 0.0
+    width = np.diff(knots)
+    tiny = 1e-12 * float(knots[-1])
+    if np.any(width <= tiny):  # a flat stretch of the grid's cdf: keep the knots strictly increasing
+        width = np.maximum(width, tiny)
+        knots = np.concatenate([[0.0], np.cumsum(width)])
+    log_density = np.empty(m)
+    log_density[:-1] = -np.log(m) - np.log(width)
+    log_density[-1] = -np.log(m) + np.log(b2)
+    return knots, log_density, float(b2)
+
+
 # -- the proposals of t ------------------------------------------------------------------------------------
 class Proposal:
     """q(t | s) of the candidates' t, given the law the iteration weighs with.
@@ -80,8 +126,13 @@ class Proposal:
         raise NotImplementedError
 
     def fused_params(self, state: "FullState") -> tuple[float, float, float, float, float] | None:
-        """Parameters of the compiled pass 1 for this state, or None where the numpy path must run."""
+        """(a1, b1, a2, b2, eps) of this state's law as a two-Gamma mixture in u = t G (the fused step,
+        :func:`edwards_full.kernels.fused_candidates`), or None where it is no such law."""
         return None
+
+    def raw_draws_cover(self, state: "FullState") -> bool:
+        """Whether :meth:`raw_draws` gives this state's draws (the compiled pass 1 under a tilt's path)."""
+        return False
 
 
 class RayGamma(Proposal):
@@ -100,6 +151,12 @@ class RayGamma(Proposal):
         shape = 2.0
         t = rng.gamma(shape, 1.0, size=G.shape) / rate
         return t, _log_gamma_pdf(t, shape, rate)
+
+    def fused_params(self, state):
+        """Gamma(2) in t at rate b G is Gamma(2, b) in u = t G: the fused pass's law in u, both
+        components the same (the mixture of a law with itself)."""
+        b = self.factor() * 0.5 * state.density.tail_slope / state.density.scale
+        return 2.0, b, 2.0, b, 0.5
 
 
 class LightTail(RayGamma):
@@ -158,9 +215,12 @@ class Mixture(Proposal):
         ug[heavy] = rng.gamma(a2, 1.0, int(heavy.sum()))
         return heavy, ug
 
+    def raw_draws_cover(self, state) -> bool:
+        return self.fitted(state)
+
     def fused_params(self, state):
         if not self.fitted(state):
-            return None
+            return RayGamma.fused_params(self, state)
         a1, b1, a2, b2 = self.params(state)
         return a1, b1, a2, b2, self.defensive
 

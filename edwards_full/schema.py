@@ -23,8 +23,9 @@ from typing import Any, Mapping
 import numpy as np
 import xarray as xr
 
-__all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "FILES", "GRIDS", "entry", "has_entry", "variable",
-           "binned", "BOUNDS_DIM", "IN_FORCE", "PER_FORCE", "IN_GRAINS", "FIT_ATTRS",
+__all__ = ["Name", "Attr", "Group", "SOLUTION", "CHECKPOINT", "SAMPLE", "SWEEP", "FILES", "GRIDS", "entry", "has_entry",
+           "variable", "sweep_entry", "sweep_variable", "binned", "BOUNDS_DIM", "IN_FORCE", "PER_FORCE", "IN_GRAINS",
+           "FIT_ATTRS",
            "required_variables", "required_attrs", "format_markdown", "FIT_FAMILIES", "RESIDUAL_NORM"]
 
 
@@ -203,7 +204,7 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
                required=True, bounds=True, **_norm("|F_x|/<|F_x|>, <|F_x|> the global attribute mean_Fx")),
         Name("P_fx", ("fx",), "PDF of f_x", required=True),
         Name("mean_F_t1", (), "<F/t> over the solution's contacts: <F> at t = 1 (paper: 0.39)", **IN_FORCE),
-        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics"),
+        Name("ratio_wx_Fx", (), "<w_x>/<|F_x|> (paper: 2.0)", note="exactly 2 by statics (<z>/2 for a coordination mix)"),
     )),
     Group("Loads", "Loads per grain, on the axes and on rotated axes.", (
         _coord("rotation", "axis rotation", "radian", grid="0, pi/6, pi/4", required=True),
@@ -239,9 +240,24 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
                   "iterations' repeats of a grain once (exact protocol)"),
         Name("P_theta_target", ("theta_red",), "what P_theta should be under the scene's protocol",
              note="paper protocol: 1; exact protocol: the stable grains of an independent draw of the fabric "
-                  "(4 per solver grain, 20 000 to 200 000; seed [seed, 11]): steric exclusion makes it non-uniform"),
+                  "(4 per solver grain, 20 000 to 200 000; seed [seed, 11]): steric exclusion makes it non-uniform; "
+                  "NaN for a coordination mix (not drawn yet)"),
         Name("P_theta_target_err", ("theta_red",), "Monte Carlo standard error of P_theta_target",
              note="0 for the paper protocol"),
+    )),
+    Group("Coordination", "Per coordination number z, written by the method `full-z` (a scene's coordination "
+          "mix; absent from four-contact methods' files).  Forces in units of the overall <F>, so the P_f_z "
+          "of every z share one axis and the mean of P_f_z is mean_F_ratio_z.", (
+        _coord("z", "coordination number (contacts per grain)", grid="the scene's z with P(z) > 0, ascending"),
+        Name("P_z", ("z",), "coordination distribution P(z) of the grains"),
+        Name("n_grains_z", ("z",), "grains with z contacts in the population (a count)", "1",
+             note="n P(z) rounded by largest remainder"),
+        Name("P_f_z", ("z", "f"), "PDF of f = F/<F> over the contacts of z-grains",
+             attrs={"estimator": "weighted histogram"}, note="f in units of the overall <F>"),
+        Name("mean_F_ratio_z", ("z",), "<F> on the contacts of z-grains over <F> of all contacts",
+             note="from every pooled candidate"),
+        Name("ess_z", ("z",), "mean per-grain effective sample size fraction of the z-grains' weights",
+             note="plain (not jackknifed) weights, pooled iterations"),
     )),
     Group("The law", "The solution's P(F | theta) itself, for tools that recompute Upsilon from it "
           "(`edwards_full.io.density_from_dataset` rebuilds it).", (
@@ -310,7 +326,7 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
         Attr("Conventions", "CF-1.8"),
         Attr("title", "edwards_full solution (METHOD, PROTOCOL protocol)"),
         *_PROVENANCE,
-        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2)", True),
+        Attr("method", "the method (a name of edwards_full.solver.METHODS: full, msa-1, msa-2, full-z)", True),
         Attr("fabric_protocol", "exact or paper", True),
         Attr("scene", "the scene as a JSON string (Scene.from_json reads it)", True),
         Attr("config", "the solver settings as a JSON string (SolverConfig.from_json reads it)"),
@@ -336,6 +352,8 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
         Attr("u_var", "full solver: weighted variance of u"),
         Attr("k", "full solver: candidate loads per grain"),
         Attr("proposal", "full solver: the proposal of the candidates' t"),
+        Attr("coordination", "full-z: the coordination distribution P(z) (JSON; the scene holds it too)"),
+        Attr("u_moments_z", "full-z: per z, the weighted mean and variance of u of the last iteration (JSON)"),
     )),
 ))
 
@@ -349,6 +367,8 @@ CHECKPOINT: tuple[Group, ...] = (
         Name("X", ("contact",), "MSTE: |F cos theta| of every contact of the population"),
         Name("Y", ("contact",), "MSTE: |F sin theta| of every contact"),
         Name("q_log", ("q_bin",), "MSTE, paper protocol: log attempted-angle weight per reduced-angle bin"),
+        Name("driver_laws", ("law", "residual_bin"), "the last `lag` iterations' P_f on the residual grid (the "
+             "residuals of the next iterations compare with them)"),
     ), attrs=(
         Attr("edwards_full_checkpoint", "1"),
         Attr("scene", "the scene (JSON)"), Attr("config", "the settings (JSON)"), Attr("seed", "root seed"),
@@ -357,6 +377,9 @@ CHECKPOINT: tuple[Group, ...] = (
         Attr("scale, x_tail, tail_slope, bw, n_eff, x_max, period, symmetry",
              "full solver: the law's fields (bw: the two bandwidths, JSON)"),
         Attr("t_mean, t_var, u_mean, u_var", "full solver: the proposal's state"),
+        Attr("driver_state", "the driver's: convergence streak, converged_at, burn-in phase (JSON)"),
+        Attr("solver_state", "what the solver carries between steps, e.g. the MSTE's acceptance (JSON)"),
+        Attr("u_moments_z", "full-z: the per-z proposal state (JSON)"),
     )),
 )
 
@@ -437,8 +460,197 @@ SAMPLE: tuple[Group, ...] = _with_bounds((
     )),
 ))
 
-FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE}
-_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample") for g in FILES[f] for n in g.names}
+# -- the sweep file -------------------------------------------------------------------------------------
+_AX = "(axes)"  # the sweep's dimensions: one per axis of a grid, or ``point`` for a list
+SWEEP: tuple[Group, ...] = (
+    Group("Axes", "One dimension per axis of a grid (the field's dotted path with `.` -> `_`, e.g. "
+          "`stress_ratio`, `fabric_epsilon`, `method`), or one dimension `point` for a list, the fields as "
+          "coordinates along it.  Every variable below has these dimensions first.", (
+        Name("(axis)", ("(axis)",), "sweep axis FIELD", extra=("field",), coord=True,
+             note="the values the specification gives"),
+        Name("f", ("f",), "normalised contact force magnitude f = F/<F>", coord=True,
+             grid="centres of 200 bins on [0, 8]"),
+        Name("fx", ("fx",), "normalised Cartesian force component f_x = |F_x|/<|F_x|>", coord=True,
+             grid="centres of 200 bins on [0, 8]"),
+    )),
+    Group("Forces and fits", "As in the solution file, one per point (NaN where a point has none).", (
+        Name("P_f", (_AX, "f"), "PDF of f", required=True),
+        Name("P_fx", (_AX, "fx"), "PDF of f_x", required=True),
+        Name("(scalars)", (_AX,), "every scalar variable of the solution file, by its name, long_name and units",
+             note="mean_F_t1, ratio_wx_Fx, fit_tail_decay, fit_powerlaw_alpha, every fit_<family>_<p> and its _err"),
+    )),
+    Group("Status and convergence", "What each point's solve said (its solution file's attributes and the last "
+          "iteration of its history).  No point is dropped: a failed one has status `failed`, its message, and "
+          "NaN values.", (
+        Name("converged", (_AX,), "1 where the point converged (and met its stress target)", required=True),
+        Name("status", (_AX,), "converged, not-converged, stress-target-missed, interrupted or failed",
+             required=True),
+        Name("message", (_AX,), "what the driver and the checks said"),
+        Name("warnings", (_AX,), "the classes of the warnings the point raised, comma-separated"),
+        Name("converged_at", (_AX,), "iteration of convergence, -1 if none"),
+        Name("iterations", (_AX,), "fixed-point iterations run", required=True),
+        Name("residual_final", (_AX,), "last L1 distance of P_f to the previous iteration"),
+        Name("residual_lag_final", (_AX,), "last L1 distance of P_f to lag iterations back"),
+        Name("noise_floor_final", (_AX,), "last Monte Carlo noise floor of the residual"),
+        Name("ess_final", (_AX,), "last mean per-grain effective sample size fraction"),
+        Name("contraction", (_AX,), "median contraction rate of the residual per iteration"),
+        Name("lambda_x", (_AX,), "final Lagrange multiplier lambda_x", **PER_FORCE),
+        Name("lambda_y", (_AX,), "final Lagrange multiplier lambda_y", **PER_FORCE),
+        Name("load_ratio", (_AX,), "<w_x>/<w_y> of the last iteration's grains"),
+        Name("target_ratio", (_AX,), "<w_x>/<w_y> of the point's scene (the stress target)"),
+        Name("mean_F", (_AX,), "<F> in the solver's force units", **IN_FORCE),
+        Name("n_eff_contacts", (_AX,), "Kish effective number of contacts behind P_f"),
+        Name("symmetry_model", (_AX,), "the symmetry level of the point's model of P(F | theta)"),
+        Name("point_index", (_AX,), "flat index of the point (C order over the axes): its file, its seed"),
+        Name("point_seed", (_AX,), "the point's seed: SeedSequence(sweep_seed).spawn(n)[point_index], 63 bits",
+             required=True),
+        Name("start", (_AX,), "the start used: cold, or warm from point N (the predecessor along the first axis)",
+             required=True),
+        Name("start_index", (_AX,), "the point whose law was the start, -1 for a cold start"),
+    )),
+    Group("Measured", "The only names that differ between runs of one specification (`timing_variables`).", (
+        Name("wall_time", (_AX,), "wall time of the point (solve and observables)", "s", required=True),
+        Name("cpu_time", (_AX,), "CPU time of the process over the point (every thread)", "s",
+             note="the cost of a point on a shared machine, where wall time is not"),
+        Name("peak_memory", (_AX,), "peak resident memory of the process that ran the point so far", "MiB",
+             note="on a Dask worker: that worker's peak (one point at a time)"),
+    )),
+    Group("Point files", "`SWEEP.points/<point_index>.nc`, written atomically as each point finishes: the "
+          "point's solution file (a stub with the attributes only where nothing could be computed) with these "
+          "attributes added; `SWEEP.points/sweep.json` records the specification a resume must match.", attrs=(
+        Attr("sweep_index", "the point's flat index"), Attr("sweep_values", "the point's field values (JSON)"),
+        Attr("sweep_start", "as `start`"), Attr("sweep_start_index", "as `start_index`"),
+        Attr("sweep_warnings", "as `warnings`"), Attr("sweep_warning_messages", "the warnings' messages"),
+        Attr("sweep_wall_time", "as `wall_time`"), Attr("sweep_cpu_time", "as `cpu_time`"), Attr("sweep_peak_memory", "as `peak_memory`"),
+    )),
+    Group("Global attributes", "", attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full sweep"), Attr("source", "edwards_full VERSION"),
+        Attr("history", "edwards-full sweep"), Attr("description", "the specification's description"),
+        Attr("spec", "the specification, canonical JSON", True), Attr("sweep_seed", "root seed", True),
+        Attr("fields", "the fields varied (JSON list), in axis order"), Attr("grid", "1: a product grid, 0: a list"),
+        Attr("warm", "1 for a warm-started sweep"), Attr("n_points", "points"),
+        Attr("n_converged", "points converged"), Attr("n_failed", "points failed"),
+        Attr("timing_variables", "the measured variables (space-separated)"),
+    )),
+)
+
+# -- the contact file -------------------------------------------------------------------------------------
+_PER_PACKING = " of each packing"
+# a packing's units are the engine's: not UDUNITS units, so "1" with a comment saying which (as IN_FORCE)
+_IN_KD = {"units": "1", "attrs": {"comment": "a force, in units of the spring constant times the small diameter"}}
+_IN_K = {"units": "1", "attrs": {"comment": "a 2D stress (force per length), in units of the spring constant"}}
+_IN_D = {"units": "1", "attrs": {"comment": "a length, in units of the small diameter"}}
+CONTACTS: tuple[Group, ...] = (
+    Group("Contacts", "One entry per contact of every packing (rattlers removed by `edwards-full packings`).", (
+        Name("force", ("contact",), "contact force magnitude", required=True,
+             attrs={"comment": "a force: for packings in units of the spring constant times the small diameter, "
+                               "for other data in the data's own units"}, note="float32"),
+        Name("theta", ("contact",), "contact angle: direction from grain_i to grain_j", "radian",
+             note="[0, 2 pi); NaN where unknown"),
+        Name("grain_i", ("contact",), "id of the first grain (-1 where unknown)", note="unique within a packing"),
+        Name("grain_j", ("contact",), "id of the second grain (-1 where unknown)"),
+        Name("packing_index", ("contact",), "packing id of the contact", note="a value of the coordinate packing"),
+    )),
+    Group("Packings", "One value per packing (written by `edwards-full packings`; a contact file from elsewhere "
+          "may lack them).  Every packing was checked before it was kept.", (
+        _coord("packing", "packing id", grid="0, 1, ... (int32)"),
+        Name("pressure", ("packing",), "pressure (sigma_xx + sigma_yy)/2" + _PER_PACKING,
+             **_IN_K, note="2D: force per length, contacts only"),
+        Name("pressure_target", ("packing",), "target pressure" + _PER_PACKING, **_IN_K),
+        Name("pressure_error", ("packing",), "largest relative error of the principal stresses against "
+             "their targets" + _PER_PACKING, note="kept below 0.01"),
+        Name("stress_xx", ("packing",), "stress sigma_xx" + _PER_PACKING, **_IN_K),
+        Name("stress_yy", ("packing",), "stress sigma_yy" + _PER_PACKING, **_IN_K),
+        Name("stress_xy", ("packing",), "stress sigma_xy" + _PER_PACKING, **_IN_K),
+        Name("Z", ("packing",), "mean contact number of the non-rattler grains" + _PER_PACKING),
+        Name("packing_fraction", ("packing",), "area fraction of all grains" + _PER_PACKING),
+        Name("rattler_fraction", ("packing",), "fraction of grains removed as rattlers (fewer than 3 contacts, "
+             "recursively)" + _PER_PACKING),
+        Name("n_grains", ("packing",), "grains in the box" + _PER_PACKING),
+        Name("n_contacts", ("packing",), "contacts between non-rattler grains" + _PER_PACKING),
+        Name("force_balance", ("packing",), "largest net force on a non-rattler grain over the mean contact "
+             "force" + _PER_PACKING, note="kept below 1e-6"),
+        Name("seed", ("packing",), "seed of the random start" + _PER_PACKING),
+        Name("box_x", ("packing",), "box length along x" + _PER_PACKING, **_IN_D),
+        Name("box_y", ("packing",), "box length along y" + _PER_PACKING, **_IN_D),
+        Name("n_minimisations", ("packing",), "energy minimisations the packing took" + _PER_PACKING),
+        Name("packing_seconds", ("packing",), "seconds to make the packing" + _PER_PACKING, "s"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full contact forces"),
+        Attr("source", "edwards_full VERSION"), Attr("edwards_full_contacts", "1", required=True),
+        Attr("n_contacts", "contacts in the file"), Attr("n_packings", "packings in the file"),
+        Attr("engine", "the engine and its version (e.g. LAMMPS 20250722)"),
+        Attr("protocol", "how the packings were made, in words"),
+        Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
+             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
+             "the protocol's parameters (packings)"),
+        Attr("partial", "1 while `packings` runs (the file is rewritten after every packing kept), 0 when done"),
+    )),
+)
+
+# -- the comparison file ----------------------------------------------------------------------------------
+_BOOT = " (bootstrap percentile 2.5 %)", " (bootstrap percentile 97.5 %)", " (bootstrap standard error)"
+_BASIC = (" (basic bootstrap interval, lower end: 2 x - percentile 97.5 %)",
+          " (basic bootstrap interval, upper end: 2 x - percentile 2.5 %)")
+COMPARISON: tuple[Group, ...] = (
+    Group("Comparison", "`edwards-full compare`: the data's P_f (f = F/<F> per packing over the subset) against "
+          "each solution's; intervals by the bootstrap over packings (over contacts with one packing).", (
+        _coord("solution", "label of the solution (its method, or the label given)", grid="one per --solution"),
+        _coord("solution2", "label of the solution (second index of the z_* matrices)"),
+        _coord("tail_window", "window of f of the tail fit", grid="1.5-4, 1-3"),
+        _coord("theta_bin", "contact angle (bin centres)", "radian", grid="centres of 36 bins on [0, 2 pi]"),
+        Name("P_f_data", ("f",), "histogram density of the data's f on the solutions' grid", required=True),
+        Name("P_f_data_lo", ("f",), "P_f_data" + _BOOT[0]),
+        Name("P_f_data_hi", ("f",), "P_f_data" + _BOOT[1]),
+        Name("P_f_solution", ("solution", "f"), "P_f of each solution (renormalised on [0, 8])", required=True),
+        Name("L1", ("solution",), "L1 distance of P_f, data against solution (with the data's mass beyond f = 8)",
+             required=True),
+        Name("L1_lo", ("solution",), "L1" + _BASIC[0]),
+        Name("L1_hi", ("solution",), "L1" + _BASIC[1]),
+        Name("L1_se", ("solution",), "L1" + _BOOT[2]),
+        Name("L1_noise_floor", (), "mean L1 of a bootstrap replica against the data: the L1 sampling noise makes"),
+        Name("L1_excess", ("solution",), "L1 - L1_noise_floor: what the law's shape adds to the noise",
+             note="about 0 (within L1_se) for forces drawn from the solution's own law"),
+        Name("KS", ("solution",), "Kolmogorov-Smirnov distance to the solution's CDF (scipy.stats.kstest)",
+             required=True),
+        Name("KS_lo", ("solution",), "KS" + _BASIC[0]),
+        Name("KS_hi", ("solution",), "KS" + _BASIC[1]),
+        Name("KS_se", ("solution",), "KS" + _BOOT[2]),
+        Name("P_small_data", (), "data's P_f averaged over f < 0.1", required=True),
+        Name("P_small_data_lo", (), "P_small_data" + _BOOT[0]),
+        Name("P_small_data_hi", (), "P_small_data" + _BOOT[1]),
+        Name("P_small_data_se", (), "P_small_data" + _BOOT[2]),
+        Name("P_small_solution", ("solution",), "solution's P_f averaged over f < 0.1"),
+        Name("tail_rate_data", ("tail_window",), "data's exponential tail rate on the window",
+             note="maximum likelihood of an exponential truncated to the window", required=True),
+        Name("tail_rate_data_lo", ("tail_window",), "tail_rate_data" + _BOOT[0]),
+        Name("tail_rate_data_hi", ("tail_window",), "tail_rate_data" + _BOOT[1]),
+        Name("tail_rate_data_se", ("tail_window",), "tail_rate_data" + _BOOT[2]),
+        Name("tail_rate_solution", ("solution", "tail_window"), "solution's exponential tail rate on the window",
+             note="the same estimator on the solution's P_f"),
+        Name("z_L1", ("solution", "solution2"), "(L1 of A - L1 of B) over its paired bootstrap standard error",
+             note="negative: A closer"),
+        Name("z_KS", ("solution", "solution2"), "(KS of A - KS of B) over its paired bootstrap standard error"),
+        Name("z_P_small", ("solution", "solution2"), "(|P_small error| of A - of B) over its paired standard error"),
+        Name("z_tail", ("solution", "solution2"), "(|tail rate error| of A - of B), window 1.5-4, over its paired "
+             "standard error"),
+        Name("P_theta_data", ("theta_bin",), "data's contact-angle density times 2 pi (1 = isotropic)",
+             note="only where every angle is known"),
+    ), attrs=(
+        Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full comparison of measured forces (SUBSET)"),
+        Attr("source", "edwards_full VERSION"), Attr("subset", "all, z4 or z4-pairs", required=True),
+        Attr("n_contacts, n_packings", "contacts and packings of the subset"),
+        Attr("bootstrap, n_boot, seed, interval", "the bootstrap: units (packings or contacts), replicas, seed"),
+        Attr("data_sources, solution_sources, solution_scenes", "where the data and the solutions came from"),
+        Attr("tail_windows", "the windows of the tail fit"), Attr("normalisation", "f = F/<F>, in words"),
+        Attr("epsilon_data, phi_data", "the data's angle law fitted to 1 + epsilon cos 2(theta - phi) (moments)"),
+        Attr("history", "the command line"),
+    )),
+)
+
+FILES: dict[str, tuple[Group, ...]] = {"solution": SOLUTION, "checkpoint": CHECKPOINT, "sample": SAMPLE,
+                                     "contacts": CONTACTS, "comparison": COMPARISON, "sweep": SWEEP}
+_ENTRIES: dict[str, Name] = {n.name: n for f in ("solution", "sample", "contacts", "comparison") for g in FILES[f] for n in g.names}
 
 
 # -- building variables ---------------------------------------------------------------------------------
@@ -449,6 +661,22 @@ def entry(name: str) -> Name:
     except KeyError:
         raise KeyError(f"{name!r} has no entry in edwards_full.schema: add one (a new output variable is "
                        "one entry there plus its computation)") from None
+
+
+_SWEEP_ENTRIES: dict[str, Name] = {n.name: n for g in SWEEP for n in g.names}
+
+
+def sweep_entry(name: str) -> Name:
+    """The sweep file's entry for ``name``: its own, else the solution file's (its scalars, ``f``, ``fx``)."""
+    return _SWEEP_ENTRIES.get(name) or entry(name)
+
+
+def sweep_variable(name: str, axes: tuple[str, ...], data, **attrs) -> xr.Variable:
+    """The sweep file's variable ``name`` over the sweep dimensions ``axes`` (then the entry's own dims)."""
+    e = sweep_entry(name)
+    own = tuple(d for d in e.dims if d != _AX)
+    return xr.Variable(tuple(axes) + own, np.asarray(data),
+                       attrs={"long_name": e.long_name, "units": e.units, **e.attrs, **attrs})
 
 
 def has_entry(name: str) -> bool:
@@ -500,6 +728,12 @@ _FILE_INTRO = {
     "solution": ("The solution file", "Written by `edwards-full solve` / `Solution.to_netcdf` (NetCDF-4, engine "
                  "netCDF4), read by `edwards_full.io.read`, which refuses a file lacking a **required** name."),
     "checkpoint": ("The checkpoint", "Written by `edwards-full solve --checkpoint`, read by `--resume`."),
+    "sweep": ("The sweep file", "Written by `edwards-full sweep SWEEP.json --out SWEEP.nc` / "
+              "`edwards_full.sweep.run_sweep`: every point of a sweep stacked over the sweep's axes."),
+    "contacts": ("The contact file", "Measured contact forces (`edwards_full.contacts`): written by `edwards-full "
+                 "packings`, read by `edwards_full.contacts.read` and `edwards-full compare`.  Forces and angles are "
+                 "float32, every variable zlib-compressed."),
+    "comparison": ("The comparison file", "Written by `edwards-full compare` / `edwards_full.compare.compare`."),
     "sample": ("The sample file", "Written by `edwards-full sample` / `edwards_full.sampling.sample`: fixed-bin "
                "sums over every chunk (float64), each statistic's names below."),
 }

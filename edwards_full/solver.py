@@ -40,7 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .population import GrainSample
 
 __all__ = ["Solver", "Rule", "METHODS", "MethodRegistry", "solver_class", "solver_for", "check_method",
-           "make_statics", "StoredLaw", "SolutionLaw", "stress_control"]
+           "make_statics", "StoredLaw", "SolutionLaw", "stress_control", "mix_refusal"]
 
 
 # -- declarative method rules ----------------------------------------------------------------------
@@ -85,6 +85,18 @@ RESCALE_NEEDS_ISOTROPIC_STRESS = Rule(
     lambda scene, cfg: cfg.stress_control != "rescale" or scene.stress.isotropic,
     lambda scene, cfg: "flat rescaling keeps only the scale; anisotropic stress needs stress_control='tilt'",
     ConfigError)
+
+
+def mix_refusal(scene: Scene, config: "SolverConfig", candidate_loads: bool) -> str:
+    """Why a four-contact method refuses a coordination mix, and what to use instead (one line)."""
+    mix = {str(z): p for z, p in scene.coordination}
+    if candidate_loads:
+        return (f"method {config.method!r} draws loads on four-contact grains; the coordination mix {mix} is "
+                "solved by method 'full-z' (candidates on each grain's force cone)")
+    return (f"method {config.method!r} (the MSTE) cannot solve the coordination mix {mix}: its attempted-load "
+            "construction draws a grain's loads and reads its forces off them, which the loads fix only for "
+            "z = 4 (for z = 5, 6 they leave z - 4 directions free, for z = 3 they are constrained to one ray); "
+            "use method 'full-z'")
 
 
 # -- the law stored in a solution file --------------------------------------------------------------
@@ -144,6 +156,8 @@ class Solver(ABC):
     supports_extrapolation: ClassVar[bool] = False
     #: the state class (with ``to_checkpoint`` and ``from_checkpoint``)
     state_type: ClassVar[type]
+    #: the method solves grains of any coordination (a scene with a mix); the others refuse a mix
+    coordination_mix: ClassVar[bool] = False
 
     scene: Scene
     config: "SolverConfig"
@@ -155,8 +169,42 @@ class Solver(ABC):
     @classmethod
     def check(cls, scene: Scene, config: "SolverConfig") -> None:
         """Raise the first rule that (scene, config) breaks, naming it (SceneError / ConfigError)."""
+        if scene.is_mixed and not cls.coordination_mix:
+            raise SceneError(mix_refusal(scene, config, cls.candidate_loads))
         for rule in cls.rules:
             rule.check(scene, config)
+
+    #: bytes per grain of the population beside the grains' statics (an MSTE grain: its contacts and the
+    #: pool of attempted loads; the full solver's depends on k, :meth:`memory_estimate`)
+    bytes_per_grain: ClassVar[float] = 2048.0
+
+    @classmethod
+    def memory_estimate(cls, scene: Scene, config: "SolverConfig") -> float:
+        """Bytes a solve of ``config.n_grains`` grains needs at its peak (an estimate, before allocating).
+
+        The fabric's draws (oversampled by the quartered exclusion's acceptance, about 1 / 0.23, four
+        angles, the batch and its kept copy) and the grains' statics (theta, c, d, the interval: 112
+        bytes), for the bank of the paper protocol too, plus :attr:`bytes_per_grain` per grain.
+        """
+        from .resources import BASE_MEMORY
+
+        n = float(config.n_grains)
+        bank = n * (config.bank_factor if scene.protocol == "paper" else 1)
+        return BASE_MEMORY + bank * (4.4 * 32 * 2 + 112) + n * cls.grain_bytes(config)
+
+    @classmethod
+    def grain_bytes(cls, config: "SolverConfig") -> float:
+        """Bytes per grain beyond its statics (default :attr:`bytes_per_grain`)."""
+        return cls.bytes_per_grain
+
+    @classmethod
+    def check_resources(cls, scene: Scene, config: "SolverConfig") -> None:
+        """Refuse a solve that cannot fit in this machine's memory (ResourceError, one line)."""
+        from .resources import check_memory
+
+        check_memory(cls.memory_estimate(scene, config), f"a {config.method} solve of {config.n_grains:,d} grains"
+                     + (f" with k = {config.k}" if cls.candidate_loads else ""),
+                     "use fewer grains" + (" or candidates" if cls.candidate_loads else ""))
 
     @classmethod
     def draw_grains(cls, scene: Scene, config: "SolverConfig", rng: np.random.Generator) -> GrainStatics:
@@ -220,6 +268,19 @@ class Solver(ABC):
         """Method-specific global attributes of the solution file (restart and sampler state)."""
         return {}
 
+    def solver_state(self) -> dict[str, Any]:
+        """What the solver itself carries from one step to the next beyond the state (JSON-able; a
+        checkpoint keeps it so a resumed run is the uninterrupted one); default: nothing."""
+        return {}
+
+    def restore_solver_state(self, saved: dict[str, Any]) -> None:
+        """Take back what :meth:`solver_state` returned."""
+    def per_z_outputs(self, sample) -> "dict | None":
+        """Per coordination number: ``coordination`` (z -> P(z)), ``mean_force`` (z -> <F>_z / <F>),
+        ``ess`` (z -> mean per-grain ESS fraction) of the pooled grains; None (the default) for a
+        four-contact method (its files hold no ``Coordination`` group)."""
+        return None
+
     def state_from_checkpoint(self, ds, lam: np.ndarray):
         """The state a checkpoint holds (the state class's codec)."""
         return self.state_type.from_checkpoint(ds, lam)
@@ -266,6 +327,7 @@ METHODS = MethodRegistry({
     "full": "edwards_full.full:FullSolver",
     "msa-1": "edwards_full.msa:MSASolver",
     "msa-2": "edwards_full.msa:MSASolver",
+    "full-z": "edwards_full.zfull:ZFullSolver",
 })
 
 
@@ -277,8 +339,11 @@ def solver_class(method: str) -> "type[Solver]":
 
 
 def check_method(scene: Scene, config: "SolverConfig") -> None:
-    """Every rule of ``config.method`` on this scene and config (SceneError / ConfigError, one line)."""
-    solver_class(config.method).check(scene, config)
+    """Every rule of ``config.method`` on this scene and config, and its memory (SceneError / ConfigError /
+    ResourceError, one line)."""
+    cls = solver_class(config.method)
+    cls.check(scene, config)
+    cls.check_resources(scene, config)
 
 
 def solver_for(scene: Scene, config: "SolverConfig", rng_fabric: np.random.Generator) -> Solver:

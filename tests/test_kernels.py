@@ -98,13 +98,18 @@ def test_compiled_statics_match_numpy(name, monkeypatch):
     assert np.array_equal(a.stable, b.stable)
 
 
-def test_compiled_statics_singular_grain_raises_like_numpy(monkeypatch):
+@pytest.mark.parametrize("enabled", [True, False])
+def test_a_singular_grain_is_unstable_on_both_paths(monkeypatch, enabled):
     """A grain whose four contacts all lie in the right half has no left-hemisphere row: singular.
-    The kernel counts it and the numpy path raises numpy's error (no silent NaN forces)."""
+    Compiled or numpy, it comes out unstable with c = d = 0 (no silent NaN forces, no LinAlgError for
+    the whole call), and the other grain solves as it does alone."""
     theta = np.array([[0.1, 0.5, 5.9, 6.0], [0.3, 1.9, 3.5, 5.0]])
-    monkeypatch.setattr(_kernels, "ENABLED", True)
-    with pytest.raises(np.linalg.LinAlgError):
-        solve_grains(theta)
+    monkeypatch.setattr(_kernels, "ENABLED", enabled)
+    st = solve_grains(theta)
+    alone = solve_grains(theta[1:])
+    assert st.stable.tolist() == [False, True]
+    assert np.all(st.c[0] == 0) and np.all(st.d[0] == 0)
+    assert np.array_equal(st.c[1], alone.c[0]) and st.s_hi[1] == alone.s_hi[0]
 
 
 @pytest.mark.parametrize("level", ["reflect", "quarter-mirror"])
@@ -128,3 +133,104 @@ def test_compiled_quartered_fabric_is_bitwise_numpy(monkeypatch):
         monkeypatch.setattr(_kernels, "ENABLED", enabled)
         draws[enabled] = sample_fabric(Fabric(), 20_000, np.random.default_rng(4))
     assert np.array_equal(draws[True], draws[False])
+
+
+# -- the fused step's counter-based draws (no numba needed for the numpy half) -------------------------------
+def test_counter_streams_are_uniform_and_independent():
+    """Uniforms from the streams: KS against U(0, 1) at 10^5 draws (alpha 1e-3) and the lag-1 and
+    neighbouring-stream correlations within 4 / sqrt(m) (their SE is 1 / sqrt(m)).  A hash that
+    dropped the mixing (z = key + ctr golden alone) gives an arithmetic sequence: KS passes but
+    the neighbouring streams' correlation is far out, so the test fails."""
+    from scipy import stats
+
+    from edwards_full.kernels import counter_uniform
+
+    m = 100_000
+    ctr = np.arange(m, dtype=np.uint64) * np.uint64(64)
+    u = counter_uniform(12345, ctr)
+    assert np.all((u > 0) & (u < 1))
+    assert stats.kstest(u, "uniform").pvalue > 1e-3
+    v = counter_uniform(12345, ctr + np.uint64(1))  # the next position of every stream
+    for a, b in ((u[:-1], u[1:]), (u, v)):
+        assert abs(np.corrcoef(a, b)[0, 1]) < 4 / np.sqrt(m)
+    assert not np.array_equal(u, counter_uniform(12346, ctr))  # another key, other numbers
+
+
+@pytest.mark.parametrize("a1", [1.3, 4.0])
+def test_the_tabulated_mixture_is_the_mixture_and_its_density_is_exact(a1):
+    """The fused step's law in u: its draws (numpy twin of the kernel's table read) against the
+    mixture by KS at 10^5 (alpha 1e-3; 1024 segments follow the mixture to ~1e-4 in the cdf), its
+    table density against the draws' histogram (every segment group of 1 % probability within
+    4 SE), and the table's density against the mixture's pdf within 2 % over the body (the
+    segments' curvature).  A table whose density was off by a factor (a wrong log m, say) fails
+    the histogram check."""
+    from scipy import stats
+
+    from edwards_full.kernels import counter_uniform
+    from edwards_full.proposals import tabulate_mixture
+
+    a2, b1, b2, eps = 2.0, a1 / 1.5, 0.6, 0.15
+    knots, logd, bt = tabulate_mixture(a1, b1, a2, b2, eps)
+    m = knots.size
+    mix = lambda x: (1 - eps) * stats.gamma(a1, scale=1 / b1).cdf(x) + eps * stats.gamma(a2, scale=1 / b2).cdf(x)
+    base = np.arange(100_000, dtype=np.uint64) * np.uint64(4)
+    y = counter_uniform(11, base + np.uint64(1)) * m
+    seg = np.minimum(y.astype(np.intp), m - 1)
+    body = seg < m - 1
+    sb = np.where(body, seg, 0)
+    u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
+    u[~body] = knots[-1] - np.log(counter_uniform(11, base[~body] + np.uint64(2))) / bt
+    assert stats.kstest(u, mix).pvalue > 1e-3
+    # the table's density integrates to its segments' probabilities: the draws' counts agree
+    edges = knots[::10]
+    counts = np.histogram(u, edges)[0] / u.size
+    expect = np.array([np.sum(np.exp(logd[i:i + 10]) * np.diff(knots[i:i + 11])) for i in range(0, m - 10, 10)])
+    assert np.all(np.abs(counts - expect[:counts.size]) < 4 * np.sqrt(expect[:counts.size] / u.size))
+    mid = 0.5 * (knots[1:] + knots[:-1])
+    pdf = (1 - eps) * stats.gamma(a1, scale=1 / b1).pdf(mid) + eps * stats.gamma(a2, scale=1 / b2).pdf(mid)
+    core = slice(m // 20, m - m // 20)
+    assert np.allclose(np.exp(logd[:-1])[core], pdf[core], rtol=0.02)
+
+
+def test_fused_step_draws_match_compiled_bitwise_in_s(monkeypatch):
+    """The compiled fused pass draws the same numbers as its numpy twin: s (a uniform times the
+    width) to the bit, t to rounding; and a grain's draws do not depend on the chunk it is in."""
+    from edwards_full import kernels
+    from edwards_full.full import FullSolver
+
+    rng = np.random.default_rng(5)
+    st = solve_grains(sample_fabric(Fabric(), 3000, rng))
+    solver = FullSolver(Scene(), SolverConfig(method="full", n_grains=3000, k=8), st)
+    state = solver.initial_state("exponential", rng)
+    state, _, _ = solver.step(state, rng)
+    params = solver.proposal.fused_params(state)
+    out = {}
+    for enabled, chunk in ((True, 1024), (False, 1024), (False, 777)):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        out[enabled, chunk] = kernels.fused_candidates(solver._grains, state.density, params, 99, 8, chunk,
+                                                       False, 0.5, True)
+    a, b, c = out[True, 1024], out[False, 1024], out[False, 777]
+    assert np.array_equal(a[0], b[0]) and np.array_equal(b[0], c[0]) and np.array_equal(b[1], c[1])
+    np.testing.assert_allclose(a[1], b[1], rtol=1e-13)
+    np.testing.assert_allclose(a[2], b[2], rtol=1e-12, atol=1e-15)
+
+
+def test_msa_pool_compiled_is_bitwise_numpy_and_method_2_shares_a_contact(monkeypatch):
+    """The MSTE's pool: the compiled pass draws the numpy twin's numbers to the bit.  Method 1
+    takes w_x and w_y from four independent contacts (correlation 0 within 4 / sqrt(m), its SE
+    1 / sqrt(m)); method 2 shares one, whose X and Y grow together with its F (correlation about
+    0.3 here): a pool that ignored ``shared`` fails one of the two."""
+    from edwards_full import kernels
+
+    rng = np.random.default_rng(8)
+    F, th = rng.exponential(1.0, 40_000), rng.uniform(0, 2 * np.pi, 40_000)
+    X, Y = np.abs(F * np.cos(th)), np.abs(F * np.sin(th))
+    m = 200_000
+    for shared in (False, True):
+        monkeypatch.setattr(_kernels, "ENABLED", True)
+        a = kernels.msa_pool(X, Y, m, 4242, shared)
+        monkeypatch.setattr(_kernels, "ENABLED", False)
+        b = kernels.msa_pool(X, Y, m, 4242, shared)
+        assert all(np.array_equal(x, y) for x, y in zip(a, b))
+        r = np.corrcoef(a[0], a[1])[0, 1]
+        assert (r > 0.1) if shared else (abs(r) < 4 / np.sqrt(m))
