@@ -53,8 +53,8 @@ def utc_now() -> str:
 
 
 def command_line(argv: Sequence[str] | None = None, prog: str = "edwards-full") -> str:
-    """The command line as a shell would re-run it (``sys.argv[1:]`` when ``argv`` is None)."""
-    return shlex.join([prog, *(sys.argv[1:] if argv is None else argv)])
+    """The command line as a shell would re-run it (``sys.argv[1:]`` when ``argv`` is None; ``prog`` as given)."""
+    return " ".join([prog, shlex.join(sys.argv[1:] if argv is None else argv)]).rstrip()
 
 
 @contextmanager
@@ -86,11 +86,11 @@ def api_call(func: str, *args: Any, **kwargs: Any) -> str:
     return f"edwards_full.{func}({', '.join(parts)})"
 
 
-@lru_cache(maxsize=1)
 def git_commit() -> str:
     """The commit of the checkout the package runs from (``+dirty`` if tracked files changed), else ''.
 
     Empty for an installed package (no ``.git`` beside it) or when git is missing; never raises.
+    Asked anew for every file (two git calls, milliseconds): a long session may span commits.
     """
     root = Path(__file__).resolve().parent.parent
     if not (root / ".git").exists():
