@@ -38,8 +38,8 @@ METHODS = ["full", "msa-1"]
 #: a point that has not by 40 is marked not-converged (the default cap, 80, doubles the cost of those)
 MAX_ITER = 40
 #: the warm part: the same sweep cold and warm (same point seeds), a corner of the map where the full
-#: solver reaches its targets (a warm start needs a converged predecessor)
-WARM = dict(ratios=[1.0, 1.2], epsilons=[0.9])
+#: solver reaches its targets (a warm start needs a converged predecessor: at epsilon = 0.9 ratio 1 is missed)
+WARM = dict(ratios=[1.0, 1.2, 1.4], epsilons=[0.36])
 #: points of the seed-spread part (ratio, epsilon)
 SEED_POINTS = [(1.0, 0.0), (1.4, 0.9)]
 #: the throughput part: two points of the map, both methods (4 points; the machine was shared)
