@@ -132,14 +132,16 @@ def report(got: dict) -> str:
     """data/phase_map.md: the map as tables (status and <w_x>/<w_y> reached per method, the L1), then the
     warm, seed and throughput parts where they were run."""
     out = ["# Phase map (studies/phase_map.py)", ""]
-    m = got.get("map")
-    if m:
+    for key in sorted(k for k in got if k.startswith("map")):
+        m = got[key]
+        out += [f"# {key}: the map ({m.get('grains', 50000):,} grains"
+                + (f", {m['points_done']} of {m['n_points']} points solved)" if "points_done" in m else ")"), ""]
         rows = m["rows"]
         eps = sorted({r["epsilon"] for r in rows})
         rat = sorted({r["ratio"] for r in rows})
         cell = {(r["ratio"], r["epsilon"]): r for r in rows}
         short = {"converged": "ok", "stress-target-missed": "MISS", "not-converged": "nc", "failed": "FAIL"}
-        out += [f"`{m['command']}` ({m['where']}, {m['seconds']:.0f} s for {m['n_points']} points).  Fabric "
+        out += [f"`{m['command']}` ({m['where']}).  Fabric "
                 f"1 + ε cos 2θ, not quartered; {m.get('grains', 50000):,} grains; at most {MAX_ITER} iterations.  A cell: status (ok: "
                 "converged on target; MISS: stress target missed, StressTargetWarning; nc: not converged), "
                 "the <w_x>/<w_y> reached, and `T` where the force tail ran away (ForceTailWarning: the top "
@@ -153,13 +155,15 @@ def report(got: dict) -> str:
                 for e in eps:
                     c = cell[(r, e)][meth]
                     t = " T" if "ForceTailWarning" in c["warnings"] else ""
-                    cells.append(f"{short.get(c['status'], c['status'])} {c['load_ratio']:.3f}{t}")
+                    cells.append("-" if c["status"] == "pending" else
+                                 f"{short.get(c['status'], c['status'])} {c['load_ratio']:.3f}{t}")
                 out.append(f"| {r:g} | " + " | ".join(cells) + " |")
             out.append("")
         out += ["## L1(P_f full, P_f msa-1)", "", "| ratio \\ ε | " + " | ".join(f"{e:g}" for e in eps) + " |",
                 "|---|" + "---|" * len(eps)]
         for r in rat:
-            out.append(f"| {r:g} | " + " | ".join(f"{cell[(r, e)]['L1_full_msa']:.4f}" for e in eps) + " |")
+            out.append(f"| {r:g} | " + " | ".join(f"{cell[(r, e)]['L1_full_msa']:.4f}".replace("nan", "-")
+                                                   for e in eps) + " |")
         out += ["", f"Status counts: {json.dumps(m['status_counts'])}; converged without a runaway tail: "
                 f"{json.dumps(m['reached_without_runaway_tail'])}.", ""]
     for key in sorted(k for k in got if k.startswith("warm")):
