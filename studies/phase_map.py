@@ -172,9 +172,11 @@ def report(got: dict) -> str:
                 f"warm; median over them: iterations {w['iterations_cold_median']:.0f} cold, "
                 f"{w['iterations_saved_median']:+.0f} saved; wall time {w['wall_time_cold_median_s']:.1f} s cold, "
                 f"{w['wall_time_saved_median_s']:+.1f} s saved (median fraction "
-                f"{w['wall_time_saved_fraction_median']:.2f}).  L1 of P_f warm against cold (same point seeds, "
+                f"{w['wall_time_saved_fraction_median']:.2f}; wall time on a shared machine); CPU time "
+                f"{w.get('cpu_time_cold_median_s', float('nan')):.2f} s cold, "
+                f"{w.get('cpu_time_saved_median_s', float('nan')):+.2f} s saved.  L1 of P_f warm against cold (same point seeds, "
                 f"both converged, {w['n_both_converged']} points): median full "
-                f"{w['L1_warm_cold_median_full']}, msa-1 {w['L1_warm_cold_median_msa']}; statuses changed: "
+                f"{w['L1_warm_cold_median_full']:.4f}, msa-1 {w['L1_warm_cold_median_msa']:.4f}; statuses changed: "
                 f"{w['status_changed']}.", ""]
     for key in sorted(k for k in got if k.startswith("seeds")):
         sd = got[key]
