@@ -30,7 +30,11 @@ ROOT = Path(__file__).resolve().parents[1]
 #: what legitimately differs between two runs of the same scene, settings and seed: the time taken
 #: (the history variable wall_time) and when / how it was run (attributes; the others are data)
 WALL_CLOCK_VARIABLES = ("wall_time",)
-WALL_CLOCK_ATTRS = ("history", "date_created", "wall_time", "executed_on")
+# the attributes that legitimately differ between two runs: when and how it ran (provenance.PER_RUN: the
+# command line, the time, the checkout's commit and the library versions) and the wall clock
+from edwards_full.provenance import PER_RUN  # noqa: E402
+
+WALL_CLOCK_ATTRS = tuple(dict.fromkeys(PER_RUN + ("wall_time", "executed_on")))
 
 
 @pytest.fixture(scope="module")
@@ -162,9 +166,14 @@ def test_killed_sample_leaves_the_old_file(runner, tmp_path, good_file, small_fu
 
 
 # -- resume and seeds: whole files --------------------------------------------------------------------
+def _nan_as_text(v):
+    # NaN != NaN: an attribute that is NaN in both files (e.g. contraction of a short run) is the same value
+    return "nan" if isinstance(v, (float, np.floating)) and np.isnan(v) else v
+
+
 def _comparable(ds: xr.Dataset) -> xr.Dataset:
     ds = ds.drop_vars([v for v in WALL_CLOCK_VARIABLES if v in ds.variables])
-    ds.attrs = {k: v for k, v in ds.attrs.items() if k not in WALL_CLOCK_ATTRS}
+    ds.attrs = {k: _nan_as_text(v) for k, v in ds.attrs.items() if k not in WALL_CLOCK_ATTRS}
     return ds
 
 
