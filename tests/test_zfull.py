@@ -196,7 +196,7 @@ def test_checkpoint_resume_and_file(tmp_path, mix_solutions):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         solve(sol.scene, cfg, seed=1, checkpoint=ck, checkpoint_every=2)
-        again = solve(sol.scene, cfg, seed=1, resume=ck)
+        again = solve(sol.scene, cfg.replace(max_iter=4, min_iter=4), seed=1, resume=ck)  # max_iter: the whole run
     assert len(again.result.history["residual"]) == 4
     assert set(again.result.state.u_moments) == {3, 4, 5, 6}
 
