@@ -45,8 +45,11 @@ def _one_step(scene, enabled, monkeypatch, n=6000, k=16, stratify=False):
 def test_kernels_match_the_numpy_path(name, stratify, monkeypatch):
     a = _one_step(SCENES[name], True, monkeypatch, stratify=stratify)
     b = _one_step(SCENES[name], False, monkeypatch, stratify=stratify)
-    for attr in ("s", "t", "weight"):
-        np.testing.assert_allclose(getattr(a[1], attr), getattr(b[1], attr), rtol=1e-12, atol=1e-15)
+    # weights to 1e-11: the fused step's table is built from moments that agree to 1e-15, and the
+    # jackknife's cancellation amplifies rounding (measured: at most 2.3e-12 relative, 2e-13 absolute);
+    # a wrong grid row or a dropped term of q differs by orders of magnitude more
+    for attr, rtol in (("s", 1e-12), ("t", 1e-12), ("weight", 1e-11)):
+        np.testing.assert_allclose(getattr(a[1], attr), getattr(b[1], attr), rtol=rtol, atol=1e-15)
     np.testing.assert_allclose(a[0].density.log_cond, b[0].density.log_cond, rtol=1e-12, atol=1e-12)
     assert a[0].density.tail_slope == pytest.approx(b[0].density.tail_slope, rel=1e-12)
     for x, y in zip(a[3], b[3]):
