@@ -500,16 +500,18 @@ def _parse_columns(text: str | None) -> dict | None:
 def _cmd_compare(args) -> int:
     from .compare import closest, compare, plot_comparison, solution_law
     from .contacts import ContactsError, read as read_contacts
-    from .io import NotASolutionError, check_writable, read, write
+    from .io import NotASolutionError, read, write
 
     if args.boot < 20:
         raise UsageError(f"--boot must be >= 20 for a 95 % interval, got {args.boot}")
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    seed = _seed(args.seed)
     if args.label is not None and len(args.label) != len(args.solution):
         raise UsageError(f"{len(args.label)} --label for {len(args.solution)} --solution")
+    # no output may be one of the inputs (a solution or a forces file) or another output (issue 14)
+    inputs = {**{"FORCES" + (f" ({k + 1})" if k else ""): p for k, p in enumerate(args.forces)},
+              **{"--solution" + (f" ({k + 1})" if k else ""): p for k, p in enumerate(args.solution)}}
+    out = _check_paths({"--out": args.out}, inputs, {"--figures": args.figures})["--out"]
     try:
-        out = check_writable(args.out)
         if args.figures:
             Path(args.figures).mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -537,7 +539,7 @@ def _cmd_compare(args) -> int:
             raise UsageError(str(err)) from None
         sols[label], sources[label] = ds, str(path)
     try:
-        res = compare(data, sols, subset=args.subset, n_boot=args.boot, seed=args.seed, sources=sources)
+        res = compare(data, sols, subset=args.subset, n_boot=args.boot, seed=seed, sources=sources)
     except ContactsError as err:
         raise UsageError(str(err)) from None
     res.attrs["history"] = "edwards-full compare " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
@@ -579,8 +581,7 @@ def _cmd_packings(args) -> int:
     from .io import check_writable
     from .packings import PackingProtocol, load_lammps, make_packings
 
-    if args.seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {args.seed}")
+    _seed(args.seed)
     if args.packings < 1:
         raise UsageError(f"--packings must be >= 1, got {args.packings}")
     try:
@@ -701,6 +702,7 @@ def _cmd_sweep(args) -> int:
         if args.workers is not None and args.workers < 1:
             raise UsageError(f"--workers must be >= 1, got {args.workers}")
         spec = load_spec(args.spec)
+        _check_paths({"--out": args.out}, {"SWEEP.json": args.spec}, {"--figures": args.figures})
         if args.figures:
             Path(args.figures).mkdir(parents=True, exist_ok=True)
     except (SweepError, SamplingError, OSError) as err:

@@ -293,6 +293,13 @@ CASES: list[Case] = [
          group="inputs destroyed"),
     Case("--resume C --out C", [*CK_RUN, "--resume", "ck.nc", "--out", "ck.nc"], ("ck.nc",), needs=("ck.nc",),
          group="inputs destroyed"),
+    # the commands added beside issue 14 (compare, sweep) keep the same promise
+    Case("compare --solution X --out X", ["compare", "f.csv", "--solution", "sol.nc", "--out", "sol.nc"],
+         ("sol.nc",), needs=("sol.nc",), setup=_write("f.csv", "f\n1.0\n0.5\n2.0\n"), group="inputs destroyed"),
+    Case("compare FORCES --out FORCES", ["compare", "f.csv", "--solution", "sol.nc", "--out", "f.csv"],
+         ("f.csv",), needs=("sol.nc",), setup=_write("f.csv", "f\n1.0\n0.5\n2.0\n"), group="inputs destroyed"),
+    Case("sweep S --out S", ["sweep", "s.json", "--out", "s.json"], ("s.json",),
+         setup=_write("s.json", '{"axes": {"k": [8]}}'), group="inputs destroyed"),
 
     # -- accepted silently / wrong science --------------------------------------------------------------
     Case("scene: quartered \"yes\"", [*SC, "--out", "x.nc"], ("quartered",),
