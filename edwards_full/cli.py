@@ -11,14 +11,16 @@
     edwards-full compare FORCES [FORCES ...] --solution SOL.nc [--solution SOL2.nc ...] --out CMP.nc
                          [--figures DIR] [--subset all|z4|z4-pairs]
     edwards-full packings --grains N --packings M --pressure P [--stress-ratio R] --seed S --out PACKINGS.nc
+    edwards-full sweep SWEEP.json --out SWEEP.nc [--workers W | --scheduler ADDRESS] [--resume] [--warm]
+                       [--figures DIR] [--quiet]
 
 Bad arguments exit with status 2 and one line naming the problem, before any computation
 (every method rule included: :meth:`edwards_full.solver.Solver.check`; the memory a run needs;
 every output path, which may be none of the inputs).  Exit status: 0 done, 2 bad input, 3 the
 numerics failed (what was computed is written beside the output, ``OUT.partial.nc``), 74 an output
 could not be written (a full disk: nothing replaced), 130 Ctrl-C and 143 SIGTERM (what was computed
-is written beside the output, ``OUT.partial.nc``; a good ``OUT`` is never replaced by a partial one).  A new subcommand is one
-function here, registered with :func:`command` (its arguments beside it); all argparse lives in
+is written beside the output, ``OUT.partial.nc``; a good ``OUT`` is never replaced by a partial
+one).  A new subcommand is one function here, registered with :func:`command` (its arguments beside it); all argparse lives in
 this module.
 """
 from __future__ import annotations
