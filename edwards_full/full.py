@@ -364,16 +364,24 @@ class FullSolver(Solver):
         mean_F = float(mom[2] / 4)
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         kernels.bin_candidates(binner, self._grains, s, t, W, self.chunk)
+        return self._next_state(binner, s, t, W, mean_F, dens, lam, mom), sample, diag
+
+    def _next_state(self, binner: ContactBinner, s, t, W, mean_F: float, dens, lam, mom) -> FullState:
+        """The next state from the binned contacts: the density (damped), the proposal's moments.
+
+        ``mom``: the weighted means of t, t^2, u, u^2 over the candidates (weights sum to 1 per grain).
+        """
+        cfg = self.config
         if cfg.density_path == "exact":  # reference path: scikit-learn on every contact (small n only)
             new_dens = self._exact_density(s, t, W, mean_F)
         else:
             new_dens = binner.finish(cfg.bandwidth_factor)
         if cfg.damping < 1.0:
             new_dens = _mix(dens, new_dens, cfg.damping)
-        # moments of t and of the ray load u about the mean (weights sum to 1 per grain)
+        # moments of t and of the ray load u about the mean
         tm, um = float(mom[0]), float(mom[2])
         tv, uv = float(mom[1] - tm * tm), float(mom[3] - um * um)
-        return FullState(new_dens, lam, tm, tv, um, uv), sample, diag
+        return FullState(new_dens, lam, tm, tv, um, uv)
 
     def _fused_step(self, state: FullState, rng: np.random.Generator, params: tuple,
                     estimate: bool) -> tuple[FullState, GrainSample, dict]:
@@ -418,15 +426,7 @@ class FullSolver(Solver):
         sample.pf_halves, wx, wy = kernels.bin_step(binner, self._grains, s, t, W, self.chunk, edges.size - 1,
                                                     1.0 / (edges[1] - edges[0]))
         sample.loads = (wx, wy)
-        if cfg.density_path == "exact":
-            new_dens = self._exact_density(s, t, W, mean_F)
-        else:
-            new_dens = binner.finish(cfg.bandwidth_factor)
-        if cfg.damping < 1.0:
-            new_dens = _mix(dens, new_dens, cfg.damping)
-        tm, um = float(mom[0]), float(mom[2])
-        tv, uv = float(mom[1] - tm * tm), float(mom[3] - um * um)
-        return FullState(new_dens, state.lam, tm, tv, um, uv), sample, diag
+        return self._next_state(binner, s, t, W, mean_F, dens, state.lam, mom), sample, diag
 
     def _exact_density(self, s, t, W, mean_F) -> DensityEstimate:
         """The reference path: scikit-learn on every contact (small n only)."""
