@@ -144,17 +144,7 @@ def normalise_rows(logw, w_out, ess_out):  # pragma: no cover - compiled
         for j in range(k):
             if logw[i, j] > m:
                 m = logw[i, j]
-        S = 0.0
-        for j in range(k):
-            z = logw[i, j] - m
-            e = 0.0 if z < -500.0 else math.exp(z)
-            w_out[i, j] = e
-            S += e
-        q = 0.0
-        for j in range(k):
-            w_out[i, j] /= S
-            q += w_out[i, j] * w_out[i, j]
-        ess_out[i] = 1.0 / (q * k)
+        ess_out[i] = _normalise_row(logw[i], m, w_out[i], k)
 
 
 @_jit
@@ -203,6 +193,23 @@ def _log_p(F, row, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale):  # 
     if xf > x_last:
         val = flat[row + n_x - 1] - tail_slope * (xf - x_last)
     return val
+
+
+@_inline
+def _normalise_row(logw_row, mx, w_row, k):  # pragma: no cover - compiled
+    """One grain's weights exp(log w - max) / sum into ``w_row``; returns their Kish ESS fraction
+    (normalise_rows and the fused step share it: the same operations in the same order)."""
+    S = 0.0
+    for j in range(k):
+        z = logw_row[j] - mx
+        e = 0.0 if z < -500.0 else math.exp(z)
+        w_row[j] = e
+        S += e
+    q = 0.0
+    for j in range(k):
+        w_row[j] /= S
+        q += w_row[j] * w_row[j]
+    return 1.0 / (q * k)
 
 
 @_inline
@@ -687,17 +694,7 @@ def fused_candidates(key, s_lo, width, c, d, rows, knots, log_dens, b_tail, flat
                 if lw > mx:
                     mx = lw
             # the weights within the grain (as weights.normalise_log_weights), then the jackknife
-            S = 0.0
-            for j in range(k):
-                z = logw_out[i, j] - mx
-                e = 0.0 if z < -500.0 else math.exp(z)
-                w_out[i, j] = e
-                S += e
-            q = 0.0
-            for j in range(k):
-                w_out[i, j] /= S
-                q += w_out[i, j] * w_out[i, j]
-            ess_out[i] = 1.0 / (q * k)
+            ess_out[i] = _normalise_row(logw_out[i], mx, w_out[i], k)
             if jack:
                 S = 0.0
                 wmax = 0.0
