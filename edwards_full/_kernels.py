@@ -788,3 +788,69 @@ def msa_pool(key, X, Y, shared, nb, wx_out, wy_out, s_out, tsum_out):  # pragma:
             wy_out[p] = wy
             tsum_out[p] = ts
             s_out[p] = (wx - wy) / ts
+
+
+# -- the coordination mix (method full-z): one z-block of grains at a time --------------------------------
+@_inline
+def _slice_point(origin, basis, y, i, j, b, d):  # pragma: no cover - compiled
+    """x_b = origin_b + sum_a y_a basis_ab, clipped at 0 (``ConeGrains.coords_to_x``: the same order)."""
+    x = origin[i, b]
+    for a in range(d):
+        x += y[i, j, a] * basis[i, a, b]
+    return x if x > 0.0 else 0.0
+
+
+@_jit
+def z_log_weights(y, u, logq, origin, basis, rows, lc, flat, n_x, inv_sdx, x_last, tail_slope, inv_scale,
+                  log_scale, power, zm3, lw_out, wx_out, wy_out):  # pragma: no cover - compiled
+    """Pass 1 of ``full-z`` on the grains of one z (``kernels.z_log_weights``): per candidate the forces
+    F = u x on the slice, log w = power sum_b log P(F_b | row_b) + (z - 3) log u - log q, and the loads
+    (w_x, w_y) = u (c0 + y . c) (``lc`` (m, 2, 1 + d))."""
+    m, k = u.shape
+    z = origin.shape[1]
+    d = y.shape[2]
+    last = n_x - 1.000001
+    for i in prange(m):
+        for j in range(k):
+            uu = u[i, j]
+            lp = 0.0
+            for b in range(z):
+                F = _slice_point(origin, basis, y, i, j, b, d) * uu
+                lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
+            lw = power * lp
+            if zm3 != 0:
+                lw += zm3 * math.log(uu)
+            lw_out[i, j] = lw - logq[i, j]
+            cx = lc[i, 0, 0]
+            cy = lc[i, 1, 0]
+            for a in range(d):
+                cx += y[i, j, a] * lc[i, 0, 1 + a]
+                cy += y[i, j, a] * lc[i, 1, 1 + a]
+            wx_out[i, j] = cx * uu
+            wy_out[i, j] = cy * uu
+
+
+@_jit
+def z_bin(y, u, W, origin, basis, group, growth, inv_x, n_x, g0, counts_out, sums_out):  # pragma: no cover
+    """Pass 2 of ``full-z`` on the grains of one z (``kernels.z_bin``): every candidate's contacts
+    F = (u x_b) / growth into ``counts_out`` (BLOCKS, n_cells) at bin min(F inv_x, n_x) of group
+    ``group[i, b]`` (+ the parity of grain g0 + i), and sum w, sum w^2 over contacts (``sums_out`` (BLOCKS, 2))."""
+    m, k = u.shape
+    z = origin.shape[1]
+    d = y.shape[2]
+    nb = counts_out.shape[0]
+    for blk in prange(nb):
+        lo, hi = _block(m, nb, blk)
+        for i in range(lo, hi):
+            par = (g0 + i) % 2
+            for j in range(k):
+                w = W[i, j]
+                uu = u[i, j]
+                for b in range(z):
+                    F = (_slice_point(origin, basis, y, i, j, b, d) * uu) / growth
+                    x = F * inv_x
+                    if x > n_x:
+                        x = n_x
+                    counts_out[blk, int(x) + (par + group[i, b]) * (n_x + 1)] += w
+                    sums_out[blk, 0] += w
+                    sums_out[blk, 1] += w * w

@@ -44,7 +44,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "sort_order", "counter_uniform",
+           "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_bin",
            "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
@@ -496,6 +496,94 @@ def bin_step(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, t: np.
         raise FloatingPointError("non-finite force or weight passed to the density estimate")
     binner.add_counts(hist.sum(axis=0), float(tot[0]), float(tot[1]))
     return pf.sum(axis=0).reshape(2, pf_n + 1), 0.5 * (tot[2] + tot[3]) / n, 0.5 * (tot[2] - tot[3]) / n
+
+
+# -- the coordination mix (method full-z), one block of z-grains at a time ------------------------------------
+def z_log_weights(cone, sl: slice, y: np.ndarray, u: np.ndarray, logq: np.ndarray, load_coef: np.ndarray,
+                  rows: np.ndarray, dens: "DensityEstimate", power: float) -> tuple:
+    """Pass 1 of ``full-z`` on grains ``sl`` of one z-block: log weights and loads of the candidates.
+
+    Parameters
+    ----------
+    cone : ConeGrains
+        The block's grains (z contacts, slices of dimension d = z - 3).
+    y : ndarray, shape (m, k, d)
+        Slice coordinates of the candidates (x = origin + y basis, clipped at 0).
+    u, logq : ndarray, shape (m, k)
+        Scale u = 1ᵀF and the log density of its proposal.
+    load_coef : ndarray, shape (m, 2, 1 + d)
+        (w_x, w_y) / u = c0 + y . c (``zgrains._load_coefficients``).
+    rows : ndarray of int, shape (m, z)
+        Density-grid rows of the contacts.
+    dens : DensityEstimate
+    power : float
+        Exponent of the structure factor (1/2).
+
+    Returns
+    -------
+    logw, w_x, w_y : ndarray, shape (m, k)
+        log w = power sum_b log P(u x_b | row_b) + (z - 3) log u - logq; the loads.
+    F : ndarray, shape (m, k, z), or None
+        The forces where the numpy path made them (pass 2 reuses them); the compiled path keeps none.
+    """
+    z = cone.z
+    if compiled():
+        m, k = u.shape
+        lw, wx, wy = np.empty((m, k)), np.empty((m, k)), np.empty((m, k))
+        _kernels.z_log_weights(_c(y), _c(u), _c(logq), _c(cone.origin[sl]), _c(cone.basis[sl]), _c(rows),
+                               _c(load_coef), dens.log_cond_flat, dens.log_cond.shape[1],
+                               1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
+                               1.0 / dens.scale, float(np.log(dens.scale)), float(power), float(z - 3), lw, wx, wy)
+        return lw, wx, wy, None
+    x = cone.coords_to_x(y, sl)
+    c = load_coef
+    k = u.shape[1]
+    lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u: linear in y, no (m, k, z) temporary
+    ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+    for j in range(y.shape[-1]):
+        lx += y[..., j] * c[:, None, 0, 1 + j]
+        ly += y[..., j] * c[:, None, 1, 1 + j]
+    x *= u[..., None]  # now F
+    lw = power * dens.log_pdf_rows(x, rows[:, None, :]).sum(axis=-1)
+    if z != 3:
+        lw += (z - 3) * np.log(u)
+    lw -= logq
+    return lw, lx * u, ly * u, x
+
+
+def z_bin(counts: np.ndarray, cone, sl: slice, y: np.ndarray, u: np.ndarray, W: np.ndarray,
+          F: np.ndarray | None, group: np.ndarray, growth: float, inv_x: float, n_x: int) -> tuple[float, float]:
+    """Pass 2 of ``full-z`` on grains ``sl`` of one z-block: the weighted contacts into ``counts``.
+
+    Every candidate's contact F_b = (u x_b) / ``growth`` (``F`` unscaled where pass 1 kept it, else made
+    from ``y``, ``u``) at bin min(F inv_x, n_x) of group (grain parity + ``group[i, b]``), groups of
+    n_x + 1 cells: ``counts`` (n_groups (n_x + 1),) is added to in place.
+
+    Returns
+    -------
+    w_sum, w2_sum : float
+        Sum of the contacts' weights and of their squares.
+    """
+    m, k = u.shape
+    if compiled():
+        cnt = np.zeros((BLOCKS, counts.size))
+        sums = np.zeros((BLOCKS, 2))
+        _kernels.z_bin(_c(y), _c(u), _c(W), _c(cone.origin[sl]), _c(cone.basis[sl]), _c(group.astype(np.intp)),
+                       float(growth), float(inv_x), int(n_x), int(sl.start or 0), cnt, sums)
+        counts += cnt.sum(axis=0)
+        tot = sums.sum(axis=0)
+        return float(tot[0]), float(tot[1])
+    if F is None:
+        F = cone.coords_to_x(y, sl)
+        F *= u[..., None]
+    if growth != 1.0:
+        F = F / growth
+    wf = np.broadcast_to(W[:, :, None], F.shape).ravel()
+    ix = np.minimum(F.ravel() * inv_x, n_x).astype(np.intp)
+    g = (np.arange(sl.start or 0, (sl.start or 0) + m) % 2)[:, None, None] + group[:, None, :]
+    ix += np.broadcast_to(g * (n_x + 1), F.shape).ravel()
+    counts += np.bincount(ix, weights=wf, minlength=counts.size)
+    return float(wf.sum()), float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
 
 
 # -- the driver's residual -------------------------------------------------------------------------------

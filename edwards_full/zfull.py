@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import special
 
+from . import kernels
 from .config import SolverConfig
 from .density import ContactBinner, DensityEstimate, estimate_density
 from .errors import ConfigError, KBiasWarning
@@ -252,39 +253,38 @@ class ZFullSolver(FullSolver):
             self._rows = [dens.theta_index(th) for th in self._theta_red]
         lam = np.asarray(state.lam, float)
         tilted = self.control == "tilt" and np.any(lam != 0)
-        Y, U, LW, WX, WY, FF = [], [], [], [], [], []
+        n_all, off = self.grains.n, self.grains.offsets
+        # the per-candidate arrays of all grains, each block writing its rows (no concatenation)
+        logw, w_x, w_y, u_all = (np.empty((n_all, k)) for _ in range(4))
+        Y, U, FF = [], [], []
         # pass 1: candidates and their log weights, block by block and chunk by chunk
         for b, cone in enumerate(self.grains.blocks):
-            z, n_b = cone.z, cone.n
-            y_b, u_b, lw_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
-            lx_b, ly_b = np.empty((n_b, k)), np.empty((n_b, k))
-            F_b = np.empty((n_b, k, z))  # the forces, kept for pass 2 (n k <z> doubles)
+            z, n_b, o = cone.z, cone.n, off[b]
+            y_b = np.empty((n_b, k, cone.dim))
+            F_b = None if kernels.compiled() else np.empty((n_b, k, z))  # numpy: kept for pass 2
             props = 0
             for c0 in range(0, n_b, self._chunk(z)):
                 sl = slice(c0, min(c0 + self._chunk(z), n_b))
                 y, p = cone.sample_coords(k, rng, sl)
                 props += p
-                x = cone.coords_to_x(y, sl)
-                c = self._load_coef[b][sl]
-                lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u, (m, k): linear in y
-                ly = np.repeat(c[:, None, 1, 0], k, axis=1)
-                for j in range(cone.dim):
-                    lx += y[..., j] * c[:, None, 0, 1 + j]
-                    ly += y[..., j] * c[:, None, 1, 1 + j]
-                tilt = (lam[0] * lx + lam[1] * ly) if tilted else None
-                u, logq = self.propose_u(state, z, tilt, x.shape[:2], rng)
-                x *= u[..., None]  # now F
-                F_b[sl] = x
-                logp = dens.log_pdf_rows(x, self._rows[b][sl][:, None, :])
-                lw = self.upsilon_power * logp.sum(axis=-1)
-                if z != 3:
-                    lw += (z - 3) * np.log(u)
-                lw -= logq
-                y_b[sl], u_b[sl], lw_b[sl] = y, u, lw
-                lx_b[sl], ly_b[sl] = lx * u, ly * u
+                tilt = None
+                if tilted:  # the tilt rate lambda . w / u, w / u linear in y
+                    c = self._load_coef[b][sl]
+                    lx = np.repeat(c[:, None, 0, 0], k, axis=1)
+                    ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+                    for j in range(cone.dim):
+                        lx += y[..., j] * c[:, None, 0, 1 + j]
+                        ly += y[..., j] * c[:, None, 1, 1 + j]
+                    tilt = lam[0] * lx + lam[1] * ly
+                u, logq = self.propose_u(state, z, tilt, y.shape[:2], rng)
+                lw, wx, wy, F = kernels.z_log_weights(cone, sl, y, u, logq, self._load_coef[b][sl],
+                                                      self._rows[b][sl], dens, self.upsilon_power)
+                if F_b is not None:
+                    F_b[sl] = F
+                gs = slice(o + sl.start, o + sl.stop)
+                y_b[sl], u_all[gs], logw[gs], w_x[gs], w_y[gs] = y, u, lw, wx, wy
             self.slice_acceptance[z] = n_b * k / max(props, 1)
-            Y.append(y_b), U.append(u_b), LW.append(lw_b), WX.append(lx_b), WY.append(ly_b), FF.append(F_b)
-        logw, w_x, w_y, u_all = (np.concatenate(a) for a in (LW, WX, WY, U))
+            Y.append(y_b), FF.append(F_b), U.append(u_all[off[b]:off[b + 1]].copy())
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
         if self.control == "tilt":
@@ -334,25 +334,27 @@ class ZFullSolver(FullSolver):
         w_sum = w2_sum = 0.0
         one_d = self.symmetry.level == "isotropic"
         for b, blk in enumerate(blocks):
-            F_b = FF[b]
-            if growth != 1.0:
-                F_b /= growth
+            cone = blk.cones
             for c0 in range(0, blk.n, self._chunk(blk.z)):
                 sl = slice(c0, min(c0 + self._chunk(blk.z), blk.n))
-                F = F_b[sl]
-                wf = np.broadcast_to(blk.weight[sl, :, None], F.shape).ravel()
-                Ff = F.ravel()
-                ix = np.minimum(Ff * inv_x, n_x).astype(np.intp)
-                group = (np.arange(sl.start, sl.stop) % 2)[:, None, None]  # grain parity
-                th = None
-                if not one_d:
-                    group = group + 2 * self._rows[b][sl][:, None, :]
-                    th = np.broadcast_to(self._theta_red[b][sl][:, None, :], F.shape).ravel()[::stride]
-                ix += np.broadcast_to(group * (n_x + 1), F.shape).ravel()
-                counts += np.bincount(ix, weights=wf, minlength=counts.size)
-                w_sum += float(wf.sum())
-                w2_sum += float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
-                binner.add_spread(Ff[::stride], wf[::stride], th)
+                group = np.zeros((sl.stop - sl.start, blk.z), np.intp) if one_d else 2 * self._rows[b][sl]
+                ws, w2s = kernels.z_bin(counts, cone, sl, Y[b][sl], U[b][sl], blk.weight[sl],
+                                        None if FF[b] is None else FF[b][sl], group, growth, inv_x, n_x)
+                w_sum += ws
+                w2_sum += w2s
+                # a strided share of the chunk's contacts for the bandwidth (the same on both paths)
+                idx = np.arange(0, (sl.stop - sl.start) * k * blk.z, stride)
+                gi, rest = np.divmod(idx, k * blk.z)
+                cj, cb = np.divmod(rest, blk.z)
+                gi += sl.start
+                xs = cone.origin[gi, cb]
+                for a in range(cone.dim):
+                    xs = xs + Y[b][gi, cj, a] * cone.basis[gi, a, cb]
+                Fs = np.maximum(xs, 0.0) * U[b][gi, cj]
+                if growth != 1.0:
+                    Fs /= growth
+                th = None if one_d else self._theta_red[b][gi, cb]
+                binner.add_spread(Fs, blk.weight[gi, cj], th)
             FF[b] = None
         if not np.isfinite(w_sum) or not np.all(np.isfinite(counts)):
             raise FloatingPointError("non-finite force or weight passed to the density estimate")

@@ -237,3 +237,46 @@ def test_msa_pool_compiled_is_bitwise_numpy_and_method_2_shares_a_contact(monkey
         assert all(np.array_equal(x, y) for x, y in zip(a, b))
         r = np.corrcoef(a[0], a[1])[0, 1]
         assert (r > 0.1) if shared else (abs(r) < 4 / np.sqrt(m))
+
+
+# -- the coordination mix (method full-z) ------------------------------------------------------------------
+def _one_z_step(scene, enabled, monkeypatch, n=4000, k=16):
+    from edwards_full.zfull import ZFullSolver, draw_mix_grains
+
+    grains = draw_mix_grains(scene, n, np.random.default_rng(5))  # numpy statics for both paths
+    monkeypatch.setattr(_kernels, "ENABLED", enabled)
+    rng = np.random.default_rng(6)
+    solver = ZFullSolver(scene, SolverConfig(method="full-z", n_grains=n, k=k), grains)
+    state = solver.initial_state("exponential", rng)
+    state, _, _ = solver.step(state, rng)  # the second step: the fitted per-z proposal
+    new, sample, diag = solver.step(state, rng)
+    return new, sample, diag, _pf_and_halves(sample, residual_grid())
+
+
+Z_SCENES = {
+    "mix-1d": Scene(fabric=Fabric(kind="isotropic", exclusion=0.86), coordination={"3": .14, "4": .62, "5": .2, "6": .04}),
+    # the reflect model and the tilt: the grid rows and the tilted proposal on both paths
+    "mix-tilt": Scene(fabric=Fabric(kind="anisotropic", epsilon=0.3, quartered=False, exclusion=0.86),
+                      stress=Stress(0.55, 0.45), coordination={"3": 0.2, "4": 0.6, "5": 0.2}),
+}
+
+
+@pytest.mark.parametrize("name", list(Z_SCENES))
+def test_full_z_kernels_match_the_numpy_path(name, monkeypatch):
+    """Pass 1 (log weights, loads) and pass 2 (the binned contacts) of full-z, compiled against numpy: the
+    same random numbers and formulas, so the weights, the next density and the residual's halves agree to
+    rounding (measured: 4e-15 absolute in the weights, 2e-14 in log P); a wrong grid row, a dropped
+    (z - 3) log u or a contact in the wrong cell differ by orders of magnitude more."""
+    a = _one_z_step(Z_SCENES[name], True, monkeypatch)
+    b = _one_z_step(Z_SCENES[name], False, monkeypatch)
+    np.testing.assert_allclose(a[1].u, b[1].u, rtol=1e-12)
+    np.testing.assert_allclose(a[1].weight, b[1].weight, rtol=1e-11, atol=1e-14)
+    np.testing.assert_allclose(a[0].density.log_cond, b[0].density.log_cond, rtol=1e-12, atol=1e-12)
+    assert a[0].density.bandwidth == pytest.approx(b[0].density.bandwidth, rel=1e-12)
+    for x, y in zip(a[3], b[3]):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+    for key in ("ess", "ess_min", "growth", "lambda_x", "lambda_y"):
+        if key in b[2]:
+            assert a[2][key] == pytest.approx(b[2][key], rel=1e-10, abs=1e-14)
+    for z, m in b[0].u_moments.items():
+        assert a[0].u_moments[z] == pytest.approx(m, rel=1e-12)
