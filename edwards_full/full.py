@@ -151,14 +151,15 @@ class FullSolver(Solver):
     max_bandwidth = 0.25
     _last_bandwidth = None
 
-    def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
-                 rng: np.random.Generator | None = None) -> None:
+    def _setup(self, scene: Scene, config: SolverConfig, statics) -> None:
+        """What every full-recursion solver sets up (this one and ``full-z``, :mod:`edwards_full.zfull`):
+        the checks, the k warning, the symmetry model, the stress control and the target loads."""
         self.check(scene, config)
         if config.k < 8:
             warnings.warn(KBiasWarning(
                 f"k = {config.k} candidates per grain: the self-normalised weights' ratio bias moves the fixed "
                 "point (measured on the paper's scene at 250 000 grains: L1(P_f) 0.008 from k = 128 at "
-                "k = 4, 0.003 at k = 8, against a seed spread of 0.002); use k >= 16"), stacklevel=3)
+                "k = 4, 0.003 at k = 8, against a seed spread of 0.002); use k >= 16"), stacklevel=4)
         self.scene, self.config, self.statics = scene, config, statics
         #: candidates per grain of the next step: ``config.k``, or fewer during a coarse burn-in (the driver)
         self.k_active = config.k
@@ -170,6 +171,10 @@ class FullSolver(Solver):
         # x and y not equivalent: the ratio by a 1-D tilt, the scale by a flat rescale (see step)
         self.hybrid = self.control == "tilt" and sym.level not in ("isotropic", "quarter-mirror")
         self.target = np.array([scene.stress.w_x, scene.stress.w_y])
+
+    def __init__(self, scene: Scene, config: SolverConfig, statics: GrainStatics,
+                 rng: np.random.Generator | None = None) -> None:
+        self._setup(scene, config, statics)
         ok = statics.stable
         if not ok.all():
             singular = int(np.sum(~ok & (np.abs(statics.c).sum(axis=1) == 0)))
@@ -177,7 +182,7 @@ class FullSolver(Solver):
                    "exclusion below pi/4)" if singular else "")
             raise SceneError(f"{(~ok).sum()} of {ok.size} grains have no stable interval{why}; the full solver "
                              "needs every grain stable: use the MSTE (--method msa-1) or a larger exclusion")
-        self._theta_red = sym.reduce(statics.theta)  # (n, 4)
+        self._theta_red = self.symmetry.reduce(statics.theta)  # (n, 4)
         self._width = statics.width  # (n,): a property, computed once here
         self._grains: kernels.FixedGrains | None = None  # what the passes read (made on the first step)
         #: the proposal of the candidates' t (:mod:`edwards_full.proposals`)

@@ -44,12 +44,12 @@ from scipy import special
 
 from . import kernels
 from .config import SolverConfig
-from .density import ContactBinner, DensityEstimate, estimate_density
-from .errors import ConfigError, KBiasWarning
-from .full import PILOT_SEED, FullSolver, FullState, _mix, _model_symmetry, _tail_slope
+from .density import ContactBinner
+from .errors import ConfigError
+from .full import PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
 from .population import GrainSample
 from .scene import Scene
-from .solver import Rule, StoredLaw, stress_control
+from .solver import Rule, StoredLaw
 from .start import draw_start_forces
 from .weights import Weights
 from .zgrains import ZBlock, ZGrains, ZSample, _load_coefficients
@@ -146,19 +146,9 @@ class ZFullSolver(FullSolver):
 
     def __init__(self, scene: Scene, config: SolverConfig, statics: ZGrains,
                  rng: np.random.Generator | None = None) -> None:
-        self.check(scene, config)
-        if config.k < 8:
-            warnings.warn(KBiasWarning(f"k = {config.k} candidates per grain: the self-normalised weights' ratio "
-                                       "bias moves the fixed point; use k >= 16"), stacklevel=3)
-        self.scene, self.config, self.grains = scene, config, statics
-        self.statics = statics.four_contact_statics()
-        self.k_active = config.k
-        self.symmetry = sym = _model_symmetry(scene, config)
-        self.control = stress_control(config, sym)
-        self.tilt_reached = True
-        self._warned_tail = self._warned_bw = self._warned_ess = False
-        self.hybrid = self.control == "tilt" and sym.level not in ("isotropic", "quarter-mirror")
-        self.target = np.array([scene.stress.w_x, scene.stress.w_y])
+        self._setup(scene, config, statics.four_contact_statics())  # FullSolver's: checks, symmetry, control
+        self.grains = statics
+        sym = self.symmetry
         self._theta_red = [sym.reduce(b.theta) for b in statics.blocks]  # per block (n_z, z)
         self._load_coef = [_load_coefficients(b) for b in statics.blocks]  # w/u = c0 + y . c, (n_z, 2, 1 + d)
         self._rows: list[np.ndarray] | None = None
