@@ -103,11 +103,25 @@ def theta_target(scene: "Scene", n_grains: int, seed: int) -> tuple[np.ndarray, 
     """
     if scene.protocol == "paper":
         return np.ones(N_THETA_BINS), np.zeros(N_THETA_BINS)
-    if scene.is_mixed:  # the four-contact draw below is not a mix's fabric: no target rather than a wrong one
-        return np.full(N_THETA_BINS, np.nan), np.full(N_THETA_BINS, np.nan)
     n = int(np.clip(THETA_TARGET_PER_GRAIN * n_grains, THETA_TARGET_MIN, THETA_TARGET_MAX))
+    if scene.is_mixed:  # the mix's own fabric: every contact of an independent draw of its grains
+        target, err = _mix_theta_target(scene, n, int(seed))
+        return target.copy(), err.copy()
     target, err = _exact_theta_target(scene, n, int(seed))
     return target.copy(), err.copy()
+
+
+@lru_cache(maxsize=8)
+def _mix_theta_target(scene: "Scene", n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    # n P(z) grains of each z with the z-fabric's angles (every such grain stands: the z-fabric draws
+    # only grains whose normals span the plane), all their contacts, as the mix's P_theta counts them
+    from .fabric import FABRIC_KINDS
+    from .zfabric import sample_mix
+
+    z_fabric = FABRIC_KINDS[scene.fabric.kind].z_fabric(scene.fabric)
+    angles = sample_mix(z_fabric, scene.coordination_law, n, np.random.default_rng(np.random.SeedSequence([seed, 11])))
+    _, target, err = _theta_ratio(np.concatenate([a.ravel() for a in angles.values()]), scene)
+    return target, err
 
 
 @lru_cache(maxsize=8)

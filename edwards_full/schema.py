@@ -321,6 +321,12 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
              note="full solver, jackknife weights: fraction below 0"),
         Name("starved_fraction", ("iteration",), "starved fraction",
              note="MSTE: grains whose stable interval held no attempted load"),
+        *(Name(f"ess_z{z}", ("iteration",), f"mean per-grain effective sample size fraction of the {z}-contact "
+               "grains' weights", note=f"full-z: plain (not jackknifed) weights of the grains with z = {z}, "
+               "where the mix has them") for z in range(3, 7)),
+        *(Name(f"slice_acceptance_z{z}", ("iteration",), f"slice acceptance of the {z}-contact grains",
+               note=f"full-z, z = {z}: points accepted over box points drawn by the slice sampler's rejection "
+               "(1 for z = 3, 4)") for z in range(3, 7)),
     )),
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"),

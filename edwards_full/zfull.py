@@ -291,6 +291,9 @@ class ZFullSolver(FullSolver):
                     tilt_reached=float(self.tilt_reached))
         if weights.jackknifed:
             diag["negative_weight_fraction"] = weights.negative_fraction
+        for b, cone in enumerate(self.grains.blocks):  # per z: a starved z is not hidden by the others
+            diag[f"ess_z{cone.z}"] = float(ess[off[b]:off[b + 1]].mean())
+            diag[f"slice_acceptance_z{cone.z}"] = float(self.slice_acceptance[cone.z])
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
         n = self.grains.n

@@ -174,6 +174,30 @@ def test_per_z_outputs_are_consistent(mix_solutions):
     assert np.all((ds["ess_z"].values > 0.3) & (ds["ess_z"].values <= 1))
 
 
+def test_per_z_diagnostics_per_iteration_and_the_angle_target(mix_solutions):
+    """History: the ESS fraction of each z every iteration, whose grain-weighted mean is the overall one
+    (an exact identity), and the slice sampler's acceptance (1 where no rejection is needed).  P_theta of
+    a mix is held against an independent draw of the mix's own fabric (every contact of n P(z) grains),
+    not NaN: every bin within 4 combined sigma."""
+    from edwards_full.dataset import theta_target
+
+    sol = mix_solutions["exponential"]
+    ds = sol.dataset
+    counts = dict(zip(ds["z"].values.tolist(), ds["n_grains_z"].values.tolist()))
+    n = sum(counts.values())
+    mixed = sum(counts[z] * ds[f"ess_z{z}"].values for z in counts) / n
+    np.testing.assert_allclose(mixed, ds["ess"].values, rtol=1e-10)
+    assert np.all((ds["ess_z6"].values > 0) & (ds["ess_z6"].values <= 1))
+    assert np.all(ds["slice_acceptance_z4"].values == 1) and np.all(ds["slice_acceptance_z3"].values == 1)
+    assert np.all((ds["slice_acceptance_z5"].values > 0.1) & (ds["slice_acceptance_z5"].values < 1))
+    target, err = ds["P_theta_target"].values, ds["P_theta_target_err"].values
+    assert np.all(np.isfinite(target)) and np.all(err > 0)
+    sigma = np.hypot(ds["P_theta_err"].values, err)
+    assert np.all(np.abs(ds["P_theta"].values - target) < 4 * sigma)
+    assert np.all(np.abs(target - 1) < 4 * err)  # a rotated fabric: flat, whatever the mix
+    assert np.array_equal(theta_target(sol.scene, 2_000, sol.seed)[0], target)
+
+
 def test_isotropic_mix_needs_no_angle_model(mix_solutions):
     """The symmetry reduction changes nothing: the same mix modelled on the reflect domain (P(F | theta)
     on [0, pi/2]) gives the 1-D model's P_f within 3 noise floors."""
