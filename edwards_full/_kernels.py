@@ -802,9 +802,9 @@ def _slice_point(origin, basis, y, i, j, b, d):  # pragma: no cover - compiled
 
 @_jit
 def z_log_weights(y, u, logq, origin, basis, rows, lc, flat, n_x, inv_sdx, x_last, tail_slope, inv_scale,
-                  log_scale, power, zm3, lw_out, wx_out, wy_out):  # pragma: no cover - compiled
+                  log_scale, power, u_power, lw_out, wx_out, wy_out):  # pragma: no cover - compiled
     """Pass 1 of ``full-z`` on the grains of one z (``kernels.z_log_weights``): per candidate the forces
-    F = u x on the slice, log w = power sum_b log P(F_b | row_b) + (z - 3) log u - log q, and the loads
+    F = u x on the slice, log w = power sum_b log P(F_b | row_b) + u_power log u - log q (u_power = z - 3), and the loads
     (w_x, w_y) = u (c0 + y . c) (``lc`` (m, 2, 1 + d))."""
     m, k = u.shape
     z = origin.shape[1]
@@ -818,8 +818,8 @@ def z_log_weights(y, u, logq, origin, basis, rows, lc, flat, n_x, inv_sdx, x_las
                 F = _slice_point(origin, basis, y, i, j, b, d) * uu
                 lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
             lw = power * lp
-            if zm3 != 0:
-                lw += zm3 * math.log(uu)
+            if u_power != 0:
+                lw += u_power * math.log(uu)
             lw_out[i, j] = lw - logq[i, j]
             cx = lc[i, 0, 0]
             cy = lc[i, 1, 0]
@@ -854,3 +854,78 @@ def z_bin(y, u, W, origin, basis, group, growth, inv_x, n_x, g0, counts_out, sum
                     counts_out[blk, int(x) + (par + group[i, b]) * (n_x + 1)] += w
                     sums_out[blk, 0] += w
                     sums_out[blk, 1] += w * w
+
+
+#: counter-stream positions per full-z candidate: 0 the table position of u, 1 its tail, 2 + r d + a the
+#: slice coordinate a of rejection round r (1 << 16 positions: 21 844 rounds at d = 3)
+ZSTREAM = 1 << 16
+
+
+@_jit
+def z_fused(key, lo, width, origin, basis, knots, log_dens, b_tail, rows, lc, flat, n_x, inv_sdx, x_last,
+            tail_slope, inv_scale, log_scale, power, u_power, y_out, u_out, lw_out, wx_out, wy_out,
+            props_out):  # pragma: no cover - compiled
+    """Draws and pass 1 of ``full-z`` on one z-block from counter streams (``kernels.z_fused_candidates``).
+
+    Per candidate j of grain i, at stream positions (i k + j) :data:`ZSTREAM` + ...: u from the tabulated
+    mixture (``knots``, ``log_dens``, ``b_tail``), y uniform in the slice's box [lo, lo + width) until
+    x = origin + y basis >= 0 (the rejection of ``ConeGrains.sample_coords``), then the log weight and
+    the loads as :func:`z_log_weights`.  ``props_out`` (m,): box points drawn per grain, -1 where a
+    candidate ran out of stream positions."""
+    m, k, d = y_out.shape
+    z = origin.shape[1]
+    n_seg = knots.size
+    last = n_x - 1.000001
+    max_rounds = (ZSTREAM - 2) // max(d, 1)
+    for i in prange(m):
+        npr = 0
+        for j in range(k):
+            base = (i * k + j) * ZSTREAM
+            yy = _u01(key, base) * n_seg
+            seg = min(int(yy), n_seg - 1)
+            if seg < n_seg - 1:
+                uu = knots[seg] + (yy - seg) * (knots[seg + 1] - knots[seg])
+                lq = log_dens[seg]
+            else:  # the exponential tail
+                ex = -math.log(_u01(key, base + 1)) / b_tail
+                uu = knots[seg] + ex
+                lq = log_dens[seg] - b_tail * ex
+            r = 0
+            while True:
+                for a in range(d):
+                    y_out[i, j, a] = lo[i, a] + _u01(key, base + 2 + r * d + a) * width[i, a]
+                npr += 1
+                r += 1
+                ok = True
+                if d >= 2:
+                    for b in range(z):
+                        x = origin[i, b]
+                        for a in range(d):
+                            x += y_out[i, j, a] * basis[i, a, b]
+                        if x < 0.0:
+                            ok = False
+                            break
+                if ok:
+                    break
+                if r >= max_rounds:
+                    npr = -1
+                    break
+            if npr < 0:
+                break
+            lp = 0.0
+            for b in range(z):
+                F = _slice_point(origin, basis, y_out, i, j, b, d) * uu
+                lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
+            lw = power * lp
+            if u_power != 0:
+                lw += u_power * math.log(uu)
+            lw_out[i, j] = lw - lq
+            u_out[i, j] = uu
+            cx = lc[i, 0, 0]
+            cy = lc[i, 1, 0]
+            for a in range(d):
+                cx += y_out[i, j, a] * lc[i, 0, 1 + a]
+                cy += y_out[i, j, a] * lc[i, 1, 1 + a]
+            wx_out[i, j] = cx * uu
+            wy_out[i, j] = cy * uu
+        props_out[i] = npr

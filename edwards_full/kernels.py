@@ -20,6 +20,9 @@ What is here:
   moments) and :func:`bin_step` (the next density's histogram, the driver's residual histogram,
   the mean loads), the default under a flat rescale; otherwise (a tilt) :func:`candidates_pass`
   (pass 1: draws, forces, log weights) and :func:`bin_candidates` (pass 2);
+- the coordination mix (``full-z``), one z-block at a time: :func:`z_fused_candidates` (draws of u and of
+  the slice point from counter streams, forces, log weights, loads; no tilt), :func:`z_log_weights`
+  (the same from draws made by the generator: under a tilt), :func:`z_bin` (pass 2);
 - the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
 - the driver's residual: :func:`force_halves_histogram`;
 - the sampler's statistics: :func:`compiled_twin` pairs each with its compiled pass.
@@ -44,7 +47,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
-           "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_bin",
+           "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_fused_candidates", "z_bin",
            "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
@@ -499,14 +502,14 @@ def bin_step(binner: "ContactBinner", grains: FixedGrains, s: np.ndarray, t: np.
 
 
 # -- the coordination mix (method full-z), one block of z-grains at a time ------------------------------------
-def z_log_weights(cone, sl: slice, y: np.ndarray, u: np.ndarray, logq: np.ndarray, load_coef: np.ndarray,
-                  rows: np.ndarray, dens: "DensityEstimate", power: float) -> tuple:
-    """Pass 1 of ``full-z`` on grains ``sl`` of one z-block: log weights and loads of the candidates.
+def z_log_weights(cone, y: np.ndarray, u: np.ndarray, logq: np.ndarray, load_coef: np.ndarray,
+                  rows: np.ndarray, dens: "DensityEstimate", power: float, u_power: float, chunk: int) -> tuple:
+    """Pass 1 of ``full-z`` on the grains of one z-block: log weights and loads of the candidates.
 
     Parameters
     ----------
     cone : ConeGrains
-        The block's grains (z contacts, slices of dimension d = z - 3).
+        The block's m grains (z contacts, slices of dimension d = z - 3).
     y : ndarray, shape (m, k, d)
         Slice coordinates of the candidates (x = origin + y basis, clipped at 0).
     u, logq : ndarray, shape (m, k)
@@ -518,46 +521,149 @@ def z_log_weights(cone, sl: slice, y: np.ndarray, u: np.ndarray, logq: np.ndarra
     dens : DensityEstimate
     power : float
         Exponent of the structure factor (1/2).
+    u_power : float
+        Exponent of u in the cone's measure u^{z-3} du dsigma(x) (z - 3).
+    chunk : int
+        Grains per numpy pass (its (chunk, k, z) temporaries); the compiled kernel takes the block at once.
 
     Returns
     -------
     logw, w_x, w_y : ndarray, shape (m, k)
-        log w = power sum_b log P(u x_b | row_b) + (z - 3) log u - logq; the loads.
+        log w = power sum_b log P(u x_b | row_b) + u_power log u - logq; the loads.
     F : ndarray, shape (m, k, z), or None
         The forces where the numpy path made them (pass 2 reuses them); the compiled path keeps none.
     """
     z = cone.z
+    m, k = u.shape
+    lw, wx, wy = np.empty((m, k)), np.empty((m, k)), np.empty((m, k))
     if compiled():
-        m, k = u.shape
-        lw, wx, wy = np.empty((m, k)), np.empty((m, k)), np.empty((m, k))
-        _kernels.z_log_weights(_c(y), _c(u), _c(logq), _c(cone.origin[sl]), _c(cone.basis[sl]), _c(rows),
-                               _c(load_coef), dens.log_cond_flat, dens.log_cond.shape[1],
-                               1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
-                               1.0 / dens.scale, float(np.log(dens.scale)), float(power), float(z - 3), lw, wx, wy)
+        _kernels.z_log_weights(_c(y), _c(u), _c(logq), _c(cone.origin), _c(cone.basis), _c(rows), _c(load_coef),
+                               dens.log_cond_flat, dens.log_cond.shape[1], 1.0 / (dens.scale * dens.dx),
+                               float(dens.x_centers[-1]), float(dens.tail_slope), 1.0 / dens.scale,
+                               float(np.log(dens.scale)), float(power), float(u_power), lw, wx, wy)
         return lw, wx, wy, None
-    x = cone.coords_to_x(y, sl)
-    c = load_coef
-    k = u.shape[1]
-    lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u: linear in y, no (m, k, z) temporary
-    ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+    F_all = np.empty((m, k, z))
+    for c0 in range(0, m, chunk):
+        sl = slice(c0, min(c0 + chunk, m))
+        x = cone.coords_to_x(y[sl], sl)
+        c = load_coef[sl]
+        lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u: linear in y, no (m, k, z) temporary
+        ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+        for j in range(y.shape[-1]):
+            lx += y[sl, :, j] * c[:, None, 0, 1 + j]
+            ly += y[sl, :, j] * c[:, None, 1, 1 + j]
+        x *= u[sl, :, None]  # now F
+        lw_c = power * dens.log_pdf_rows(x, rows[sl, None, :]).sum(axis=-1)
+        if u_power != 0:
+            lw_c += u_power * np.log(u[sl])
+        lw_c -= logq[sl]
+        lw[sl], wx[sl], wy[sl], F_all[sl] = lw_c, lx * u[sl], ly * u[sl], x
+    return lw, wx, wy, F_all
+
+
+def z_fused_candidates(cone, table: tuple, key: int, k: int, load_coef: np.ndarray, rows: np.ndarray,
+                       dens: "DensityEstimate", power: float, u_power: float, chunk: int) -> tuple:
+    """The draws and pass 1 of ``full-z`` on one z-block (no tilt), from per-candidate counter streams.
+
+    Per candidate j of grain i, stream positions (i k + j) ``ZSTREAM`` + 0, 1: u from ``table``
+    (``proposals.tabulate_mixture`` of the block's mixture in u, whose density the weights use exactly)
+    and its tail; + 2 + r d + a: coordinate a of the r-th box point of the slice's rejection sampler
+    (as :meth:`edwards_full.cone.ConeGrains.sample_coords`: uniform in the box, kept once x >= 0, so
+    uniform on the slice).  A draw depends on its index alone: both paths draw the same numbers.
+
+    Returns
+    -------
+    y : ndarray, shape (m, k, d)
+    u, logw, w_x, w_y : ndarray, shape (m, k)
+        As :func:`z_log_weights`.
+    F : ndarray, shape (m, k, z), or None
+        As :func:`z_log_weights`.
+    proposals : int
+        Box points drawn (m k where no rejection is needed).
+    """
+    knots, log_dens, b_tail = table
+    m, z, d = cone.n, cone.z, cone.dim
+    width = cone.hi - cone.lo
+    key = int(key)
+    stride = _U64(_kernels.ZSTREAM)
+    if compiled():
+        y, u, lw, wx, wy = np.empty((m, k, d)), np.empty((m, k)), np.empty((m, k)), np.empty((m, k)), np.empty((m, k))
+        props = np.zeros(m, np.int64)
+        _kernels.z_fused(_U64(key), _c(cone.lo), _c(width), _c(cone.origin), _c(cone.basis), knots, log_dens,
+                         float(b_tail), _c(rows), _c(load_coef), dens.log_cond_flat, dens.log_cond.shape[1],
+                         1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
+                         1.0 / dens.scale, float(np.log(dens.scale)), float(power), float(u_power),
+                         y, u, lw, wx, wy, props)
+        if np.any(props < 0):
+            raise RuntimeError(f"slice sampling: {int(np.sum(props < 0))} grains with z = {z} still had a point "
+                               "outside the slice after the stream's rejection rounds (a near-degenerate grain?)")
+        return y, u, lw, wx, wy, None, int(props.sum())
+    n_seg = knots.size
+    y, u, lq = np.empty((m, k, d)), np.empty((m, k)), np.empty((m, k))
+    props = 0
+    max_rounds = (_kernels.ZSTREAM - 2) // max(d, 1)
+    for c0 in range(0, m, chunk):
+        sl = slice(c0, min(c0 + chunk, m))
+        mc = sl.stop - sl.start
+        base = (np.arange(c0 * k, (c0 + mc) * k, dtype=np.uint64) * stride).reshape(mc, k)
+        yy = counter_uniform(key, base) * n_seg
+        seg = np.minimum(yy.astype(np.intp), n_seg - 1)
+        body = seg < n_seg - 1
+        sb = np.where(body, seg, 0)
+        uc = knots[sb] + (yy - sb) * (knots[sb + 1] - knots[sb])
+        lqc = log_dens[seg].copy()
+        if not np.all(body):  # the exponential tail
+            ex = -np.log(counter_uniform(key, base[~body] + _U64(1))) / b_tail
+            uc[~body] = knots[-1] + ex
+            lqc[~body] -= b_tail * ex
+        u[sl], lq[sl] = uc, lqc
+        lo, wd = cone.lo[sl], width[sl]
+        yc = np.empty((mc, k, d))
+        for a in range(d):
+            yc[..., a] = lo[:, None, a] + counter_uniform(key, base + _U64(2 + a)) * wd[:, None, a]
+        props += mc * k
+        if d >= 2:  # the box's points outside the slice: drawn again, round r at positions 2 + r d
+            origin, basis = cone.origin[sl], cone.basis[sl]
+            yf, bf = yc.reshape(-1, d), base.ravel()
+            bad = np.flatnonzero(np.any(_affine_pts(origin, basis, yc) < 0.0, axis=-1).ravel())
+            r = 1
+            while bad.size:
+                if r >= max_rounds:
+                    raise RuntimeError(f"slice sampling: {bad.size} points of grains with z = {z} still outside "
+                                       "the slice after the stream's rejection rounds (a near-degenerate grain?)")
+                g = bad // k
+                yb = np.empty((bad.size, d))
+                for a in range(d):
+                    yb[:, a] = lo[g, a] + counter_uniform(key, bf[bad] + _U64(2 + r * d + a)) * wd[g, a]
+                xb = origin[g].copy()
+                for a in range(d):
+                    xb += yb[:, a, None] * basis[g, a, :]
+                ok = np.all(xb >= 0.0, axis=-1)
+                yf[bad[ok]] = yb[ok]
+                props += bad.size
+                bad = bad[~ok]
+                r += 1
+        y[sl] = yc
+    lw, wx, wy, F = z_log_weights(cone, y, u, lq, load_coef, rows, dens, power, u_power, chunk)
+    return y, u, lw, wx, wy, F, props
+
+
+def _affine_pts(origin: np.ndarray, basis: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """origin + y @ basis per grain, summed in the order of ``cone._affine`` (and of the kernels)."""
+    x = np.repeat(origin[:, None, :], y.shape[1], axis=1)
     for j in range(y.shape[-1]):
-        lx += y[..., j] * c[:, None, 0, 1 + j]
-        ly += y[..., j] * c[:, None, 1, 1 + j]
-    x *= u[..., None]  # now F
-    lw = power * dens.log_pdf_rows(x, rows[:, None, :]).sum(axis=-1)
-    if z != 3:
-        lw += (z - 3) * np.log(u)
-    lw -= logq
-    return lw, lx * u, ly * u, x
+        x += y[..., j, None] * basis[:, None, j, :]
+    return x
 
 
-def z_bin(counts: np.ndarray, cone, sl: slice, y: np.ndarray, u: np.ndarray, W: np.ndarray,
-          F: np.ndarray | None, group: np.ndarray, growth: float, inv_x: float, n_x: int) -> tuple[float, float]:
-    """Pass 2 of ``full-z`` on grains ``sl`` of one z-block: the weighted contacts into ``counts``.
+def z_bin(counts: np.ndarray, cone, y: np.ndarray, u: np.ndarray, W: np.ndarray, F: np.ndarray | None,
+          group: np.ndarray, growth: float, inv_x: float, n_x: int, chunk: int) -> tuple[float, float]:
+    """Pass 2 of ``full-z`` on the grains of one z-block: the weighted contacts into ``counts``.
 
     Every candidate's contact F_b = (u x_b) / ``growth`` (``F`` unscaled where pass 1 kept it, else made
     from ``y``, ``u``) at bin min(F inv_x, n_x) of group (grain parity + ``group[i, b]``), groups of
-    n_x + 1 cells: ``counts`` (n_groups (n_x + 1),) is added to in place.
+    n_x + 1 cells: ``counts`` (n_groups (n_x + 1),) is added to in place.  Shapes as
+    :func:`z_log_weights`, ``group`` (m, z) of int.
 
     Returns
     -------
@@ -568,22 +674,29 @@ def z_bin(counts: np.ndarray, cone, sl: slice, y: np.ndarray, u: np.ndarray, W: 
     if compiled():
         cnt = np.zeros((BLOCKS, counts.size))
         sums = np.zeros((BLOCKS, 2))
-        _kernels.z_bin(_c(y), _c(u), _c(W), _c(cone.origin[sl]), _c(cone.basis[sl]), _c(group.astype(np.intp)),
-                       float(growth), float(inv_x), int(n_x), int(sl.start or 0), cnt, sums)
+        _kernels.z_bin(_c(y), _c(u), _c(W), _c(cone.origin), _c(cone.basis), _c(group.astype(np.intp)),
+                       float(growth), float(inv_x), int(n_x), 0, cnt, sums)
         counts += cnt.sum(axis=0)
         tot = sums.sum(axis=0)
         return float(tot[0]), float(tot[1])
-    if F is None:
-        F = cone.coords_to_x(y, sl)
-        F *= u[..., None]
-    if growth != 1.0:
-        F = F / growth
-    wf = np.broadcast_to(W[:, :, None], F.shape).ravel()
-    ix = np.minimum(F.ravel() * inv_x, n_x).astype(np.intp)
-    g = (np.arange(sl.start or 0, (sl.start or 0) + m) % 2)[:, None, None] + group[:, None, :]
-    ix += np.broadcast_to(g * (n_x + 1), F.shape).ravel()
-    counts += np.bincount(ix, weights=wf, minlength=counts.size)
-    return float(wf.sum()), float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
+    w_sum = w2_sum = 0.0
+    for c0 in range(0, m, chunk):
+        sl = slice(c0, min(c0 + chunk, m))
+        if F is None:
+            Fc = cone.coords_to_x(y[sl], sl)
+            Fc *= u[sl, :, None]
+        else:
+            Fc = F[sl]
+        if growth != 1.0:
+            Fc = Fc / growth
+        wf = np.broadcast_to(W[sl, :, None], Fc.shape).ravel()
+        ix = np.minimum(Fc.ravel() * inv_x, n_x).astype(np.intp)
+        g = (np.arange(sl.start, sl.stop) % 2)[:, None, None] + group[sl, None, :]
+        ix += np.broadcast_to(g * (n_x + 1), Fc.shape).ravel()
+        counts += np.bincount(ix, weights=wf, minlength=counts.size)
+        w_sum += float(wf.sum())
+        w2_sum += float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
+    return w_sum, w2_sum
 
 
 # -- the driver's residual -------------------------------------------------------------------------------

@@ -26,8 +26,13 @@ Proposal.  In the exponential tail of P every ray's target decays like exp(-κ u
 and z are (Σ_β x_β = 1), and at u -> 0 it grows like u^{z-3}.  q_z is a Gamma law fitted to the
 last iteration's weighted u of the z-grains, mixed (15 %) with Gamma(max(z - 2, 1),
 tail_safety κ / 2): its tail is heavier than the target's and its shape matches u^{z-3} at 0,
-so the weights stay bounded at both ends (for z = 4 the full solver's ``mixture`` in u).  Under
-a tilt both rates follow each candidate's tilt rate λ·w/u, as in the ``mixture`` proposal.
+so the weights stay bounded at both ends (for z = 4 the full solver's ``mixture`` in u).  Without
+a tilt (isotropic stress, or a flat rescale) every z-grain has the same q_z: u is drawn from its
+tabulation (``proposals.tabulate_mixture``, the full solver's fused step: equal-probability
+segments and an exponential tail of the heavy component's rate, whose density the weights use
+exactly) and, with x, from per-candidate counter streams (:func:`edwards_full.kernels.z_fused_candidates`:
+the compiled kernel and its numpy twin draw the same numbers).  Under a tilt both rates follow each
+candidate's tilt rate λ·w/u, as in the ``mixture`` proposal, drawn by the generator (:meth:`propose_u`).
 
 For z = 4 the candidates are drawn in (u, τ) on the segment instead of (s, t): the same law, other
 random numbers, so a ``{"4": 1}`` scene solved by ``full-z`` agrees with ``full`` within the noise
@@ -234,6 +239,27 @@ class ZFullSolver(FullSolver):
                             np.log(DEFENSIVE) + _log_gamma_pdf(u, a2, b2))
         return u, logq
 
+    def u_power(self, z: int) -> float:
+        """The exponent of u in the cone's measure u^{z-3} du dsigma(x) (module docstring)."""
+        return float(z - 3)
+
+    def u_params(self, state: ZFullState, z: int) -> tuple[float, float, float, float, float]:
+        """(a1, b1, a2, b2, eps) of q_z without a tilt: (1 - eps) Gamma(a1, b1) + eps Gamma(a2, b2), the
+        defensive Gamma(a2, b2) alone before the z-grains' first moments (:meth:`propose_u`)."""
+        kappa = state.density.tail_slope / state.density.scale
+        a2, b2 = float(max(z - 2, 1)), self.config.tail_safety * 0.5 * kappa
+        m, v = state.u_moments.get(z, (np.nan, np.nan))
+        if not (np.isfinite(m) and np.isfinite(v) and v > 0):
+            return a2, b2, a2, b2, 0.5
+        a1 = m * m / v
+        return a1, a1 / m, a2, b2, DEFENSIVE
+
+    def u_table(self, state: ZFullState, z: int) -> tuple:
+        """The tabulation of :meth:`u_params` the fused draws take u from (``proposals.tabulate_mixture``)."""
+        from .proposals import tabulate_mixture
+
+        return tabulate_mixture(*self.u_params(state, z))
+
     # -- one iteration ------------------------------------------------------------------------------
     def step(self, state: ZFullState, rng: np.random.Generator, *, estimate: bool = True,
              solve_lambda: bool = True) -> tuple[ZFullState, ZSample, dict]:
@@ -247,34 +273,38 @@ class ZFullSolver(FullSolver):
         # the per-candidate arrays of all grains, each block writing its rows (no concatenation)
         logw, w_x, w_y, u_all = (np.empty((n_all, k)) for _ in range(4))
         Y, U, FF = [], [], []
-        # pass 1: candidates and their log weights, block by block and chunk by chunk
+        # pass 1: candidates and their log weights, block by block.  Without a tilt every grain of a z
+        # draws u from one law: its tabulation and counter streams (kernels.z_fused_candidates, both
+        # paths); under a tilt each candidate has its own rate: Gamma draws of the generator, chunk by chunk
+        key = None if tilted else int(rng.integers(0, 2 ** 63))
         for b, cone in enumerate(self.grains.blocks):
             z, n_b, o = cone.z, cone.n, off[b]
-            y_b = np.empty((n_b, k, cone.dim))
-            F_b = None if kernels.compiled() else np.empty((n_b, k, z))  # numpy: kept for pass 2
-            props = 0
-            for c0 in range(0, n_b, self._chunk(z)):
-                sl = slice(c0, min(c0 + self._chunk(z), n_b))
-                y, p = cone.sample_coords(k, rng, sl)
-                props += p
-                tilt = None
-                if tilted:  # the tilt rate lambda . w / u, w / u linear in y
-                    c = self._load_coef[b][sl]
+            gs = slice(o, o + n_b)
+            if not tilted:
+                y_b, u_b, logw[gs], w_x[gs], w_y[gs], F_b, props = kernels.z_fused_candidates(
+                    cone, self.u_table(state, z), key + b, k, self._load_coef[b], self._rows[b], dens,
+                    self.upsilon_power, self.u_power(z), self._chunk(z))
+            else:
+                y_b, u_b, lq_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
+                props = 0
+                for c0 in range(0, n_b, self._chunk(z)):
+                    sl = slice(c0, min(c0 + self._chunk(z), n_b))
+                    y, p = cone.sample_coords(k, rng, sl)
+                    props += p
+                    c = self._load_coef[b][sl]  # the tilt rate lambda . w / u, w / u linear in y
                     lx = np.repeat(c[:, None, 0, 0], k, axis=1)
                     ly = np.repeat(c[:, None, 1, 0], k, axis=1)
                     for j in range(cone.dim):
                         lx += y[..., j] * c[:, None, 0, 1 + j]
                         ly += y[..., j] * c[:, None, 1, 1 + j]
-                    tilt = lam[0] * lx + lam[1] * ly
-                u, logq = self.propose_u(state, z, tilt, y.shape[:2], rng)
-                lw, wx, wy, F = kernels.z_log_weights(cone, sl, y, u, logq, self._load_coef[b][sl],
-                                                      self._rows[b][sl], dens, self.upsilon_power)
-                if F_b is not None:
-                    F_b[sl] = F
-                gs = slice(o + sl.start, o + sl.stop)
-                y_b[sl], u_all[gs], logw[gs], w_x[gs], w_y[gs] = y, u, lw, wx, wy
+                    y_b[sl] = y
+                    u_b[sl], lq_b[sl] = self.propose_u(state, z, lam[0] * lx + lam[1] * ly, y.shape[:2], rng)
+                logw[gs], w_x[gs], w_y[gs], F_b = kernels.z_log_weights(
+                    cone, y_b, u_b, lq_b, self._load_coef[b], self._rows[b], dens, self.upsilon_power,
+                    self.u_power(z), self._chunk(z))
             self.slice_acceptance[z] = n_b * k / max(props, 1)
-            Y.append(y_b), FF.append(F_b), U.append(u_all[off[b]:off[b + 1]].copy())
+            u_all[gs] = u_b
+            Y.append(y_b), FF.append(F_b), U.append(u_b)  # F_b: the numpy path's forces, kept for pass 2
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
         if self.control == "tilt":
@@ -327,15 +357,14 @@ class ZFullSolver(FullSolver):
         w_sum = w2_sum = 0.0
         one_d = self.symmetry.level == "isotropic"
         for b, blk in enumerate(blocks):
-            cone = blk.cones
-            for c0 in range(0, blk.n, self._chunk(blk.z)):
-                sl = slice(c0, min(c0 + self._chunk(blk.z), blk.n))
-                group = np.zeros((sl.stop - sl.start, blk.z), np.intp) if one_d else 2 * self._rows[b][sl]
-                ws, w2s = kernels.z_bin(counts, cone, sl, Y[b][sl], U[b][sl], blk.weight[sl],
-                                        None if FF[b] is None else FF[b][sl], group, growth, inv_x, n_x)
-                w_sum += ws
-                w2_sum += w2s
-                # a strided share of the chunk's contacts for the bandwidth (the same on both paths)
+            cone, ch = blk.cones, self._chunk(blk.z)
+            group = np.zeros((blk.n, blk.z), np.intp) if one_d else 2 * self._rows[b]
+            ws, w2s = kernels.z_bin(counts, cone, Y[b], U[b], blk.weight, FF[b], group, growth, inv_x, n_x, ch)
+            w_sum += ws
+            w2_sum += w2s
+            FF[b] = None
+            for c0 in range(0, blk.n, ch):  # a strided share of each chunk's contacts for the bandwidth
+                sl = slice(c0, min(c0 + ch, blk.n))
                 idx = np.arange(0, (sl.stop - sl.start) * k * blk.z, stride)
                 gi, rest = np.divmod(idx, k * blk.z)
                 cj, cb = np.divmod(rest, blk.z)
@@ -348,7 +377,6 @@ class ZFullSolver(FullSolver):
                     Fs /= growth
                 th = None if one_d else self._theta_red[b][gi, cb]
                 binner.add_spread(Fs, blk.weight[gi, cj], th)
-            FF[b] = None
         if not np.isfinite(w_sum) or not np.all(np.isfinite(counts)):
             raise FloatingPointError("non-finite force or weight passed to the density estimate")
         counts = counts.reshape(binner.n_th, 2, n_x + 1)

@@ -48,9 +48,8 @@ def same_law_scale(fa: float, fb: float) -> float:
 class DuDsigmaSolver(ZFullSolver):
     """WRONG: drops the cone measure's u^{z-3} (z = 4: the Jacobian t/2 of dw_x dw_y)."""
 
-    def propose_u(self, state, z, tilt, shape, rng):
-        u, logq = super().propose_u(state, z, tilt, shape, rng)
-        return u, logq + (z - 3) * np.log(u)
+    def u_power(self, z):
+        return 0.0
 
 
 # -- the scene ------------------------------------------------------------------------------------------
