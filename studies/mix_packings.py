@@ -361,13 +361,13 @@ def report(cmp: dict) -> str:
     for p, block in cmp.items():
         lines += [f"### p = {p}: {block['n_packings']} packings, {block['n_contacts']} contacts, "
                   f"P(z = 3..6) = {', '.join(f'{x:.3f}' for x in block['P(z)'][3:7])}", "",
-                  "| P(z) | fabric | subset | L1 [95 %] (model SE) | KS [95 %] (model SE) | P(f<0.1) model | "
+                  "| P(z) | fabric | subset | L1 [95 %] (floor; model SE) | KS [95 %] (model SE) | P(f<0.1) model | "
                   "P(f<0.1) packings [95 %] | tail model | tail packings [95 %] | <F>_z/<F> model | "
                   "<F>_z/<F> packings [95 %] |", "|---|---|---|---|---|---|---|---|---|---|---|"]
         for label, row in block["rows"].items():
             coord, fabric = label.split(" | ")[:2]
             if "refused" in row:
-                lines.append(f"| {coord} | {fabric} | refused: {row['refused'].split(': ', 1)[-1]} |||||||||")
+                lines.append(f"| {coord} | {fabric} | refused by the package: {row['refused'].split('}: ', 1)[-1]} |||||||||")
                 continue
             for sub in SUBSETS:
                 if sub not in row:
@@ -375,7 +375,7 @@ def report(cmp: dict) -> str:
                 r = row[sub]
                 lines.append(
                     f"| {coord} | {fabric} | {'all' if sub == 'all' else 'z' + sub} | "
-                    f"{_f(r['L1'])} [{_f(r['L1_lo'])}, {_f(r['L1_hi'])}] ({_f(r['L1_model_se'], 4)}) | "
+                    f"{_f(r['L1'])} [{_f(r['L1_lo'])}, {_f(r['L1_hi'])}] ({_f(r['L1_noise_floor'])}; {_f(r['L1_model_se'], 4)}) | "
                     f"{_f(r['KS'])} [{_f(r['KS_lo'])}, {_f(r['KS_hi'])}] ({_f(r['KS_model_se'], 4)}) | "
                     f"{_f(r['P_small_model'], 4)} ± {_f(r['P_small_model_se'], 4)} | "
                     f"{_f(r['P_small_data'], 4)} [{_f(r['P_small_data_lo'], 4)}, {_f(r['P_small_data_hi'], 4)}] | "
