@@ -856,44 +856,44 @@ def z_bin(y, u, W, origin, basis, group, growth, inv_x, n_x, g0, counts_out, sum
                     sums_out[blk, 1] += w * w
 
 
-#: counter-stream positions per full-z candidate: 0 the table position of u, 1 its tail, 2 + r d + a the
-#: slice coordinate a of rejection round r (1 << 16 positions: 21 844 rounds at d = 3)
-ZSTREAM = 1 << 16
+#: rejection rounds of the full-z slice sampler before it gives up (a guard: measured acceptance >= 0.18)
+ZMAX_ROUNDS = 1 << 16
 
 
 @_jit
-def z_fused(key, lo, width, origin, basis, knots, log_dens, b_tail, rows, lc, flat, n_x, inv_sdx, x_last,
-            tail_slope, inv_scale, log_scale, power, u_power, y_out, u_out, lw_out, wx_out, wy_out,
+def z_fused(key_u, key_x, lo, width, origin, basis, knots, log_dens, b_tail, rows, lc, flat, n_x, inv_sdx,
+            x_last, tail_slope, inv_scale, log_scale, power, u_power, y_out, u_out, lw_out, wx_out, wy_out,
             props_out):  # pragma: no cover - compiled
     """Draws and pass 1 of ``full-z`` on one z-block from counter streams (``kernels.z_fused_candidates``).
 
-    Per candidate j of grain i, at stream positions (i k + j) :data:`ZSTREAM` + ...: u from the tabulated
-    mixture (``knots``, ``log_dens``, ``b_tail``), y uniform in the slice's box [lo, lo + width) until
-    x = origin + y basis >= 0 (the rejection of ``ConeGrains.sample_coords``), then the log weight and
-    the loads as :func:`z_log_weights`.  ``props_out`` (m,): box points drawn per grain, -1 where a
-    candidate ran out of stream positions."""
+    Candidate c = i k + j of grain i: u from the tabulated mixture (``knots``, ``log_dens``, ``b_tail``)
+    at positions 2 c, 2 c + 1 of stream ``key_u``; y uniform in the slice's box [lo, lo + width) from
+    positions (r m k + c) d + a of stream ``key_x`` (round r of the rejection: each round a compact
+    stream), until x = origin + y basis >= 0 (``ConeGrains.sample_coords``'s rejection); then the log
+    weight and the loads as :func:`z_log_weights`.  ``props_out`` (m,): box points drawn per grain, -1
+    where a candidate needed more than :data:`ZMAX_ROUNDS` rounds."""
     m, k, d = y_out.shape
     z = origin.shape[1]
     n_seg = knots.size
     last = n_x - 1.000001
-    max_rounds = (ZSTREAM - 2) // max(d, 1)
+    plane = m * k * d
     for i in prange(m):
         npr = 0
         for j in range(k):
-            base = (i * k + j) * ZSTREAM
-            yy = _u01(key, base) * n_seg
+            c = i * k + j
+            yy = _u01(key_u, 2 * c) * n_seg
             seg = min(int(yy), n_seg - 1)
             if seg < n_seg - 1:
                 uu = knots[seg] + (yy - seg) * (knots[seg + 1] - knots[seg])
                 lq = log_dens[seg]
             else:  # the exponential tail
-                ex = -math.log(_u01(key, base + 1)) / b_tail
+                ex = -math.log(_u01(key_u, 2 * c + 1)) / b_tail
                 uu = knots[seg] + ex
                 lq = log_dens[seg] - b_tail * ex
             r = 0
             while True:
                 for a in range(d):
-                    y_out[i, j, a] = lo[i, a] + _u01(key, base + 2 + r * d + a) * width[i, a]
+                    y_out[i, j, a] = lo[i, a] + _u01(key_x, r * plane + c * d + a) * width[i, a]
                 npr += 1
                 r += 1
                 ok = True
@@ -907,7 +907,7 @@ def z_fused(key, lo, width, origin, basis, knots, log_dens, b_tail, rows, lc, fl
                             break
                 if ok:
                     break
-                if r >= max_rounds:
+                if r >= ZMAX_ROUNDS:
                     npr = -1
                     break
             if npr < 0:

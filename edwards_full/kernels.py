@@ -561,15 +561,19 @@ def z_log_weights(cone, y: np.ndarray, u: np.ndarray, logq: np.ndarray, load_coe
     return lw, wx, wy, F_all
 
 
-def z_fused_candidates(cone, table: tuple, key: int, k: int, load_coef: np.ndarray, rows: np.ndarray,
+def z_fused_candidates(cone, table: tuple, keys: tuple[int, int], k: int, load_coef: np.ndarray, rows: np.ndarray,
                        dens: "DensityEstimate", power: float, u_power: float, chunk: int) -> tuple:
     """The draws and pass 1 of ``full-z`` on one z-block (no tilt), from per-candidate counter streams.
 
-    Per candidate j of grain i, stream positions (i k + j) ``ZSTREAM`` + 0, 1: u from ``table``
-    (``proposals.tabulate_mixture`` of the block's mixture in u, whose density the weights use exactly)
-    and its tail; + 2 + r d + a: coordinate a of the r-th box point of the slice's rejection sampler
-    (as :meth:`edwards_full.cone.ConeGrains.sample_coords`: uniform in the box, kept once x >= 0, so
-    uniform on the slice).  A draw depends on its index alone: both paths draw the same numbers.
+    Candidate c = i k + j of grain i: u from ``table`` (``proposals.tabulate_mixture`` of the block's
+    mixture in u, whose density the weights use exactly) at positions 2 c (and 2 c + 1 for its tail)
+    of stream ``keys[0]``; the slice point by the rejection of
+    :meth:`edwards_full.cone.ConeGrains.sample_coords` (uniform in the box, kept once x >= 0, so uniform on
+    the slice), coordinate a of round r at position (r m k + c) d + a of stream ``keys[1]``: each round a
+    compact stream.  (Positions spaced by 2^16 per candidate, an earlier layout, biased the fixed point:
+    SplitMix64 of counters whose low 16 bits never change is not uniform enough for self-normalised
+    weights; measured <F>_4/<F> 0.9767 against 0.9763 on the mix at 50 000 grains.)  A draw depends on
+    its index alone: both paths draw the same numbers.
 
     Returns
     -------
@@ -584,13 +588,12 @@ def z_fused_candidates(cone, table: tuple, key: int, k: int, load_coef: np.ndarr
     knots, log_dens, b_tail = table
     m, z, d = cone.n, cone.z, cone.dim
     width = cone.hi - cone.lo
-    key = int(key)
-    stride = _U64(_kernels.ZSTREAM)
+    key_u, key_x = (int(x) for x in keys)
     if compiled():
         y, u, lw, wx, wy = np.empty((m, k, d)), np.empty((m, k)), np.empty((m, k)), np.empty((m, k)), np.empty((m, k))
         props = np.zeros(m, np.int64)
-        _kernels.z_fused(_U64(key), _c(cone.lo), _c(width), _c(cone.origin), _c(cone.basis), knots, log_dens,
-                         float(b_tail), _c(rows), _c(load_coef), dens.log_cond_flat, dens.log_cond.shape[1],
+        _kernels.z_fused(_U64(key_u), _U64(key_x), _c(cone.lo), _c(width), _c(cone.origin), _c(cone.basis), knots,
+                         log_dens, float(b_tail), _c(rows), _c(load_coef), dens.log_cond_flat, dens.log_cond.shape[1],
                          1.0 / (dens.scale * dens.dx), float(dens.x_centers[-1]), float(dens.tail_slope),
                          1.0 / dens.scale, float(np.log(dens.scale)), float(power), float(u_power),
                          y, u, lw, wx, wy, props)
@@ -601,40 +604,41 @@ def z_fused_candidates(cone, table: tuple, key: int, k: int, load_coef: np.ndarr
     n_seg = knots.size
     y, u, lq = np.empty((m, k, d)), np.empty((m, k)), np.empty((m, k))
     props = 0
-    max_rounds = (_kernels.ZSTREAM - 2) // max(d, 1)
+    plane = _U64(m * k * d)
     for c0 in range(0, m, chunk):
         sl = slice(c0, min(c0 + chunk, m))
         mc = sl.stop - sl.start
-        base = (np.arange(c0 * k, (c0 + mc) * k, dtype=np.uint64) * stride).reshape(mc, k)
-        yy = counter_uniform(key, base) * n_seg
+        cand = np.arange(c0 * k, (c0 + mc) * k, dtype=np.uint64).reshape(mc, k)
+        yy = counter_uniform(key_u, _U64(2) * cand) * n_seg
         seg = np.minimum(yy.astype(np.intp), n_seg - 1)
         body = seg < n_seg - 1
         sb = np.where(body, seg, 0)
         uc = knots[sb] + (yy - sb) * (knots[sb + 1] - knots[sb])
         lqc = log_dens[seg].copy()
         if not np.all(body):  # the exponential tail
-            ex = -np.log(counter_uniform(key, base[~body] + _U64(1))) / b_tail
+            ex = -np.log(counter_uniform(key_u, _U64(2) * cand[~body] + _U64(1))) / b_tail
             uc[~body] = knots[-1] + ex
             lqc[~body] -= b_tail * ex
         u[sl], lq[sl] = uc, lqc
         lo, wd = cone.lo[sl], width[sl]
         yc = np.empty((mc, k, d))
         for a in range(d):
-            yc[..., a] = lo[:, None, a] + counter_uniform(key, base + _U64(2 + a)) * wd[:, None, a]
+            yc[..., a] = lo[:, None, a] + counter_uniform(key_x, cand * _U64(d) + _U64(a)) * wd[:, None, a]
         props += mc * k
-        if d >= 2:  # the box's points outside the slice: drawn again, round r at positions 2 + r d
+        if d >= 2:  # the box's points outside the slice: drawn again, round r from its own plane
             origin, basis = cone.origin[sl], cone.basis[sl]
-            yf, bf = yc.reshape(-1, d), base.ravel()
+            yf, cf = yc.reshape(-1, d), cand.ravel()
             bad = np.flatnonzero(np.any(_affine_pts(origin, basis, yc) < 0.0, axis=-1).ravel())
             r = 1
             while bad.size:
-                if r >= max_rounds:
+                if r >= _kernels.ZMAX_ROUNDS:
                     raise RuntimeError(f"slice sampling: {bad.size} points of grains with z = {z} still outside "
                                        "the slice after the stream's rejection rounds (a near-degenerate grain?)")
                 g = bad // k
                 yb = np.empty((bad.size, d))
                 for a in range(d):
-                    yb[:, a] = lo[g, a] + counter_uniform(key, bf[bad] + _U64(2 + r * d + a)) * wd[g, a]
+                    pos = _U64(r) * plane + cf[bad] * _U64(d) + _U64(a)
+                    yb[:, a] = lo[g, a] + counter_uniform(key_x, pos) * wd[g, a]
                 xb = origin[g].copy()
                 for a in range(d):
                     xb += yb[:, a, None] * basis[g, a, :]

@@ -142,6 +142,9 @@ class ZFullSolver(FullSolver):
     )
     coordination_mix = True
     state_type = ZFullState
+    #: without a tilt, draw u from the tabulated q_z and x from counter streams (kernels.z_fused_candidates);
+    #: False: the generator's Gamma draws and rejection (:meth:`propose_u`, ``ConeGrains.sample_coords``)
+    fused = True
     #: contacts per chunk (temporaries of (chunk, k, z) near 4 MB, as in the full solver)
     chunk_contacts = 1 << 19
 
@@ -276,13 +279,14 @@ class ZFullSolver(FullSolver):
         # pass 1: candidates and their log weights, block by block.  Without a tilt every grain of a z
         # draws u from one law: its tabulation and counter streams (kernels.z_fused_candidates, both
         # paths); under a tilt each candidate has its own rate: Gamma draws of the generator, chunk by chunk
-        key = None if tilted else int(rng.integers(0, 2 ** 63))
+        fused = self.fused and not tilted
+        keys = rng.integers(0, 2 ** 63, size=(len(self.grains.blocks), 2)) if fused else None  # (u, x) per z
         for b, cone in enumerate(self.grains.blocks):
             z, n_b, o = cone.z, cone.n, off[b]
             gs = slice(o, o + n_b)
-            if not tilted:
+            if fused:
                 y_b, u_b, logw[gs], w_x[gs], w_y[gs], F_b, props = kernels.z_fused_candidates(
-                    cone, self.u_table(state, z), key + b, k, self._load_coef[b], self._rows[b], dens,
+                    cone, self.u_table(state, z), keys[b], k, self._load_coef[b], self._rows[b], dens,
                     self.upsilon_power, self.u_power(z), self._chunk(z))
             else:
                 y_b, u_b, lq_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
@@ -291,14 +295,17 @@ class ZFullSolver(FullSolver):
                     sl = slice(c0, min(c0 + self._chunk(z), n_b))
                     y, p = cone.sample_coords(k, rng, sl)
                     props += p
-                    c = self._load_coef[b][sl]  # the tilt rate lambda . w / u, w / u linear in y
-                    lx = np.repeat(c[:, None, 0, 0], k, axis=1)
-                    ly = np.repeat(c[:, None, 1, 0], k, axis=1)
-                    for j in range(cone.dim):
-                        lx += y[..., j] * c[:, None, 0, 1 + j]
-                        ly += y[..., j] * c[:, None, 1, 1 + j]
+                    tilt = None
+                    if tilted:  # the tilt rate lambda . w / u, w / u linear in y
+                        c = self._load_coef[b][sl]
+                        lx = np.repeat(c[:, None, 0, 0], k, axis=1)
+                        ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+                        for j in range(cone.dim):
+                            lx += y[..., j] * c[:, None, 0, 1 + j]
+                            ly += y[..., j] * c[:, None, 1, 1 + j]
+                        tilt = lam[0] * lx + lam[1] * ly
                     y_b[sl] = y
-                    u_b[sl], lq_b[sl] = self.propose_u(state, z, lam[0] * lx + lam[1] * ly, y.shape[:2], rng)
+                    u_b[sl], lq_b[sl] = self.propose_u(state, z, tilt, y.shape[:2], rng)
                 logw[gs], w_x[gs], w_y[gs], F_b = kernels.z_log_weights(
                     cone, y_b, u_b, lq_b, self._load_coef[b], self._rows[b], dens, self.upsilon_power,
                     self.u_power(z), self._chunk(z))
