@@ -544,7 +544,6 @@ def _cmd_compare(args) -> int:
         res = compare(data, sols, subset=args.subset, n_boot=args.boot, seed=seed, sources=sources)
     except ContactsError as err:
         raise UsageError(str(err)) from None
-    res.attrs["history"] = "edwards-full compare " + " ".join(sys.argv[2:] if len(sys.argv) > 2 else [])
     write(res, out)
     if args.figures:
         plot_comparison(res, args.figures)
@@ -601,11 +600,7 @@ def _cmd_packings(args) -> int:
                              f"{pk.n_minimisations} minimisations, {pk.seconds:.1f} s: {tag}\n")
             sys.stderr.flush()
 
-    history = ("edwards-full packings --grains {} --packings {} --pressure {:g} --stress-ratio {:g} "
-               "--seed {}".format(args.grains, args.packings, args.pressure, args.stress_ratio, args.seed))
-
     def keep(part):  # every packing kept is on disk at once (partial = 1 until the last)
-        part.attrs["history"] = history
         part.to_netcdf(out)
 
     try:
@@ -614,7 +609,6 @@ def _cmd_packings(args) -> int:
     except PackingError as err:
         sys.stderr.write(f"edwards-full: {err}\n")
         return 3
-    contacts.attrs["history"] = history
     contacts.to_netcdf(out)
     if not args.quiet:
         m = contacts.meta

@@ -233,7 +233,7 @@ def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.
     """
     from scipy import stats as sps
 
-    from . import __version__
+    from . import provenance
     from .schema import variable
 
     if subset not in SUBSETS:
@@ -349,8 +349,11 @@ def compare(contacts: Contacts | Sequence[Contacts], solutions: Mapping[str, xr.
         eps, phi = float(2 * abs(m)), float(0.5 * np.angle(m))
     else:
         eps = phi = float("nan")
+    made = provenance.made_by(provenance.api_call("compare", f"<{data.n_packings} packings>", f"<{len(labels)} solutions>",
+                                                  subset=subset,
+                                                  n_boot=n_boot, seed=seed))
     attrs = {"Conventions": "CF-1.8", "title": f"edwards_full comparison of measured forces ({subset})",
-             "source": f"edwards_full {__version__}", "subset": subset, "n_contacts": int(f.size),
+             **provenance.attrs(made, compiled=False), "subset": subset, "n_contacts": int(f.size),
              "n_packings": int(ids.size), "bootstrap": "packings" if by_packing else "contacts",
              "n_boot": int(n_boot), "seed": int(seed), "data_sources": data.source,
              "solution_sources": ", ".join(f"{k}={(sources or {}).get(k, '')}" for k in labels),

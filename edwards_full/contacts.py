@@ -253,7 +253,7 @@ class Contacts:
         """The contact file as an :class:`xarray.Dataset` (names from :mod:`edwards_full.schema`)."""
         import xarray as xr
 
-        from . import __version__
+        from . import provenance
         from .schema import variable
 
         v = {"force": variable("force", self.force), "theta": variable("theta", self.theta),
@@ -263,8 +263,10 @@ class Contacts:
         coords = {"packing": variable("packing", self.packing_ids.astype(np.int32))}
         for k, a in self.meta.items():
             v[k] = variable(k, a)
+        made = provenance.made_by(provenance.api_call("Contacts.to_dataset", f"<{self.n_packings} packings>"))
+        # the provenance of the file written now: it replaces any carried over from a file read back
         attrs = {"Conventions": "CF-1.8", "title": "edwards_full contact forces",
-                 "source": f"edwards_full {__version__}", "edwards_full_contacts": 1,
+                 **provenance.attrs(made, compiled=False), "edwards_full_contacts": 1,
                  "n_contacts": self.n, "n_packings": self.n_packings}
         attrs.update({k: val for k, val in self.attrs.items() if k not in attrs})
         return xr.Dataset(v, coords=coords, attrs=attrs)

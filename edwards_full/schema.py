@@ -577,12 +577,12 @@ CONTACTS: tuple[Group, ...] = (
         Name("packing_seconds", ("packing",), "seconds to make the packing" + _PER_PACKING, "s"),
     ), attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full contact forces"),
-        Attr("source", "edwards_full VERSION"), Attr("edwards_full_contacts", "1", required=True),
+        *_PROVENANCE, Attr("edwards_full_contacts", "1", required=True),
         Attr("n_contacts", "contacts in the file"), Attr("n_packings", "packings in the file"),
         Attr("engine", "the engine and its version (e.g. LAMMPS 20250722)"),
         Attr("protocol", "how the packings were made, in words"),
         Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
-             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
+             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance",
              "the protocol's parameters (packings)"),
         Attr("partial", "1 while `packings` runs (the file is rewritten after every packing kept), 0 when done"),
     )),
@@ -638,13 +638,12 @@ COMPARISON: tuple[Group, ...] = (
              note="only where every angle is known"),
     ), attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full comparison of measured forces (SUBSET)"),
-        Attr("source", "edwards_full VERSION"), Attr("subset", "all, z4 or z4-pairs", required=True),
+        *_PROVENANCE, Attr("subset", "all, z4 or z4-pairs", required=True),
         Attr("n_contacts, n_packings", "contacts and packings of the subset"),
         Attr("bootstrap, n_boot, seed, interval", "the bootstrap: units (packings or contacts), replicas, seed"),
         Attr("data_sources, solution_sources, solution_scenes", "where the data and the solutions came from"),
         Attr("tail_windows", "the windows of the tail fit"), Attr("normalisation", "f = F/<F>, in words"),
         Attr("epsilon_data, phi_data", "the data's angle law fitted to 1 + epsilon cos 2(theta - phi) (moments)"),
-        Attr("history", "the command line"),
     )),
 )
 
