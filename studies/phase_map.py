@@ -90,22 +90,25 @@ def plot_map(ds: xr.Dataset, path: Path) -> None:
 
     from edwards_full.plots import new_figure, save_figure
 
+    # 5: converged on target, but through a runaway force tail (a success only by the stress test)
     codes = {"converged": 0, "stress-target-missed": 1, "not-converged": 2, "failed": 3, "pending": 4}
-    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#000000", "#dddddd"])
-    norm = BoundaryNorm(np.arange(-0.5, 5.5), cmap.N)
+    cmap = ListedColormap(["#4daf4a", "#ff7f00", "#e41a1c", "#000000", "#dddddd", "#a6d96a"])
+    norm = BoundaryNorm(np.arange(-0.5, 6.5), cmap.N)
     eps, rat = ds.fabric_epsilon.values, ds.stress_ratio.values
     fig = new_figure((13.5, 4.4))
     axes = fig.subplots(1, 3)
     for ax, m in zip(axes[:2], METHODS):
         d = ds.sel({"method": m})
         c = np.vectorize(lambda s: codes.get(s, 3))(d.status.values.astype(str)).astype(float)
+        tails = np.vectorize(lambda w: "ForceTailWarning" in str(w))(d.warnings.values)
+        c[(c == 0) & tails] = 5
         ax.imshow(c, cmap=cmap, norm=norm, origin="lower", aspect="auto")
         for (i, j), v in np.ndenumerate(d.load_ratio.values):
             if not np.isfinite(v):
                 continue
             tail = "ForceTailWarning" in str(d.warnings.values[i, j])
             ax.text(j, i, f"{v:.2f}" + ("\n(tail)" if tail else ""), ha="center", va="center", fontsize=6.5,
-                    color="white")
+                    color="black" if c[i, j] == 5 else "white")
         ax.set_title(f"{m}: status, <w_x>/<w_y> reached", fontsize=9)
         pending = (d.status.values == "pending").sum()
         if pending:
@@ -114,7 +117,8 @@ def plot_map(ds: xr.Dataset, path: Path) -> None:
     im = axes[2].imshow(l1, origin="lower", aspect="auto", cmap="magma_r")
     for (i, j), v in np.ndenumerate(l1):
         if np.isfinite(v):
-            axes[2].text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=6.5, color="tab:blue")
+            dark = v > np.nanmin(l1) + 0.55 * (np.nanmax(l1) - np.nanmin(l1))  # magma_r is dark at the top
+            axes[2].text(j, i, f"{v:.3f}", ha="center", va="center", fontsize=6.5, color="white" if dark else "black")
     fig.colorbar(im, ax=axes[2], label="L1(P_f full, P_f msa-1)")
     axes[2].set_title("L1 distance of P_f, full against MSTE", fontsize=9)
     for ax in axes:
@@ -123,8 +127,9 @@ def plot_map(ds: xr.Dataset, path: Path) -> None:
         ax.set_xlabel("fabric anisotropy epsilon")
         ax.set_ylabel("target <w_x>/<w_y>")
     fig.suptitle(f"{int(ds.attrs['n_points'])} points, {json.loads(ds.attrs['spec'])['config']['n_grains']} grains:"
-                 " green converged and on target, orange stress target missed, red not converged in "
-                 f"{MAX_ITER} iterations; (tail): a runaway force tail (ForceTailWarning)", fontsize=8)
+                 " green converged and on target, light green on target through a runaway force tail "
+                 "(ForceTailWarning), orange stress target missed, red not converged in "
+                 f"{MAX_ITER} iterations", fontsize=8)
     save_figure(fig, path)
 
 
@@ -227,6 +232,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(DATA / "phase_map.json"))
     p.add_argument("--figures", default=str(DATA / "figures_phase_map"))
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--whole", action="store_true", help="warm: the whole map (its cold points: the map part's)")
     a = p.parse_args(argv)
     work, out = Path(a.work), Path(a.out)
     kw = dict(workers=a.workers, progress=not a.quiet)
@@ -251,18 +257,21 @@ def main(argv=None) -> int:
                              "command": f"python -m studies.phase_map map --grains {a.grains} --workers 2 "
                                         f"(stopped after {done} points; --resume by running it again)"})
     elif a.part == "warm":
-        sd = spec(a.grains, **WARM)
-        cold, secs_cold = _run(sd, work, "warm_cold", **kw)
+        # --whole: the whole map warm-started, against the map's own cold points (same spec, same point seeds)
+        sd = spec(a.grains) if a.whole else spec(a.grains, **WARM)
+        cold_name = "map" if a.whole else "warm_cold"
+        cold, secs_cold = _run(sd, work, cold_name, **kw)
         # the chains' first points are cold solves with the same seeds in both sweeps, the same bits
         # (tests/test_sweep.py): copied, not solved again
         sp = parse_spec(sd)
         pdir = prepare(sp, work / "warm.nc", warm=True)
         for pt in sp.points():
             if sp.predecessor(pt) is None and not (pdir / f"{pt.index}.nc").exists():
-                shutil.copy(points_dir(work / "warm_cold.nc") / f"{pt.index}.nc", pdir / f"{pt.index}.nc")
+                shutil.copy(points_dir(work / f"{cold_name}.nc") / f"{pt.index}.nc", pdir / f"{pt.index}.nc")
         ds, secs = _run(sd, work, "warm", warm=True, **kw)
         shutil.copy(work / "warm.nc", DATA / "phase_map_warm.nc")
-        shutil.copy(work / "warm_cold.nc", DATA / "phase_map_warm_cold.nc")
+        if not a.whole:
+            shutil.copy(work / "warm_cold.nc", DATA / "phase_map_warm_cold.nc")
         warm_pts = ds.start_index.values >= 0
         if not warm_pts.any():
             raise SystemExit("no point started warm (no predecessor converged)")
@@ -295,8 +304,9 @@ def main(argv=None) -> int:
                              for i, r in enumerate(ds.stress_ratio.values) for j, e in enumerate(ds.fabric_epsilon.values)
                              for k, m in enumerate(METHODS) if both[i, j, k]},
             "status_changed": int(np.sum(ds.status.values != cold.status.values)),
-            "seconds": secs, "seconds_cold": secs_cold, "where": where, "spec": WARM, "grains": a.grains,
-            "command": f"python -m studies.phase_map warm --grains {a.grains}"
+            "seconds": secs, "seconds_cold": secs_cold, "where": where, "grains": a.grains,
+            "spec": "the whole map" if a.whole else WARM,
+            "command": f"python -m studies.phase_map warm --grains {a.grains}" + (" --whole" if a.whole else "")
                        + (f" --workers {a.workers}" if a.workers else "")})
     elif a.part == "seeds":
         cold = xr.open_dataset(work / "map.nc").load() if (work / "map.nc").exists() else None
