@@ -487,6 +487,7 @@ SWEEP: tuple[Group, ...] = (
              required=True),
         Name("message", (_AX,), "what the driver and the checks said"),
         Name("warnings", (_AX,), "the classes of the warnings the point raised, comma-separated"),
+        Name("error", (_AX,), "the class of the error that failed the point (or refused it), empty if none"),
         Name("converged_at", (_AX,), "iteration of convergence, -1 if none"),
         Name("iterations", (_AX,), "fixed-point iterations run", required=True),
         Name("residual_final", (_AX,), "last L1 distance of P_f to the previous iteration"),
@@ -508,6 +509,20 @@ SWEEP: tuple[Group, ...] = (
              required=True),
         Name("start_index", (_AX,), "the point whose law was the start, -1 for a cold start"),
     )),
+    Group("Requested outputs", "Only where the specification's `outputs` names them "
+          "(`edwards_full.sweep.outputs.OUTPUTS`): computed from each point's Solution where it is solved; NaN "
+          "where a point has none.", (
+        Name("f_pooled", ("f_pooled",), "normalised contact force magnitude f = F/<F>", coord=True,
+             grid="centres of 160 bins of 0.05 on [0, 8]"),
+        Name("P_f_pooled", (_AX, "f_pooled"), "PDF of f: histogram of the pooled grains' weighted contacts",
+             note="bins of 0.05 on [0, 8], each point's own <F> (fixedpoint.pf_histogram)"),
+        Name("load_ratio_pooled", (_AX,), "<w_x>/<w_y> of the pooled grains"),
+        Name("ess_last4", (_AX,), "mean per-grain effective sample size fraction, last 4 iterations"),
+        Name("ess_global_last4", (_AX,), "Kish effective sample size fraction of all candidate weights, last 4 "
+             "iterations"),
+        Name("seconds_to_convergence", (_AX,), "wall time of the solve at its convergence (its last iteration if "
+             "none)", "s", note="measured: one of timing_variables"),
+    )),
     Group("Measured", "The only names that differ between runs of one specification (`timing_variables`).", (
         Name("wall_time", (_AX,), "wall time of the point (solve and observables)", "s", required=True),
         Name("cpu_time", (_AX,), "CPU time of the process over the point (every thread)", "s",
@@ -522,6 +537,8 @@ SWEEP: tuple[Group, ...] = (
         Attr("sweep_start", "as `start`"), Attr("sweep_start_index", "as `start_index`"),
         Attr("sweep_warnings", "as `warnings`"), Attr("sweep_warning_messages", "the warnings' messages"),
         Attr("sweep_wall_time", "as `wall_time`"), Attr("sweep_cpu_time", "as `cpu_time`"), Attr("sweep_peak_memory", "as `peak_memory`"),
+        Attr("sweep_error", "as `error`"), Attr("sweep_output_NAME", "the requested output NAME (a number or an array)"),
+        Attr("sweep_output_error", "why the requested outputs are missing from a solved point"),
     )),
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full sweep"), Attr("source", "edwards_full VERSION"),
