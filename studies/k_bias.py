@@ -2,6 +2,9 @@
 
     python -m studies.k_bias --grains 250000 --seeds 2 --out data/k_bias.nc [--markdown data/k_bias.md]
 
+The points (k x seed) run as one sweep (:mod:`edwards_full.sweep`: ``--workers``, ``--resume``,
+point files under ``--work``, default ``OUT.work/``).
+
 Self-normalised weights over k candidates carry a ratio bias of order 1/k
 (order 1/k^2 after the jackknife correction of the default weights), and the
 fixed point amplifies it.  For k in ``--ks`` and each seed this solves the
@@ -19,46 +22,40 @@ import time
 import numpy as np
 import xarray as xr
 
-from edwards_full import Scene, SolverConfig, solve
-from edwards_full.fixedpoint import l1_distance, pf_histogram
+from edwards_full.fixedpoint import l1_distance
 from edwards_full.provenance import command_line
 
-EDGES = np.linspace(0.0, 8.0, 161)
+from . import sweeping
+from .sweeping import EDGES
 
 
 def _l1(p, q) -> float:
     return l1_distance(p, q, EDGES)
 
 
-def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", stratify: bool = False,
-        progress=print) -> xr.Dataset:
-    if len(seeds) < 2:
-        raise ValueError("need at least two seeds for the seed-to-seed spread")
-    shape = (len(ks), len(seeds))
-    out = {name: np.full(shape, np.nan) for name in ("P_f0", "tail_decay", "ess", "ess_global", "seconds",
-                                                       "iterations", "converged", "L1_to_largest_k")}
-    pfs = np.zeros(shape + (EDGES.size - 1,))
-    for i, k in enumerate(ks):
-        for j, seed in enumerate(seeds):
-            t0 = time.perf_counter()
-            cfg = SolverConfig(method="full", n_grains=n, k=k, weights=weights, stratify=stratify)
-            sol = solve(Scene(), cfg, seed=seed)
-            ds, h = sol.dataset, sol.result.history
-            pfs[i, j] = pf_histogram(sol.sample, EDGES)
-            out["P_f0"][i, j] = float(ds.P_f[0])
-            out["tail_decay"][i, j] = float(ds.fit_tail_decay)
-            out["ess"][i, j] = float(np.mean(h["ess"][-4:]))
-            out["ess_global"][i, j] = float(np.mean(h["ess_global"][-4:]))
-            out["seconds"][i, j] = time.perf_counter() - t0
-            out["iterations"][i, j] = len(h["residual"])
-            out["converged"][i, j] = float(sol.converged)
-            progress(f"k = {k:4d} seed {seed}: P_f(0) {out['P_f0'][i, j]:.4f}  tail {out['tail_decay'][i, j]:.4f}"
-                     f"  ESS {out['ess'][i, j]:.3f}  ({out['seconds'][i, j]:.0f} s)")
+def sweep_spec(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", stratify: bool = False) -> dict:
+    """The study's points: k x seed, the full solver on the paper's scene (seeds as given: a point of seed s
+    is ``solve(Scene(), config, seed=s)``)."""
+    return {"description": "bias in k of the full solver (studies/k_bias.py)", "scene": {},
+            "config": {"method": "full", "n_grains": n, "weights": weights, "stratify": bool(stratify)},
+            "seeds": "value", "axes": {"k": list(ks), "seed": list(seeds)},
+            "outputs": ["P_f_pooled", "ess_last4", "ess_global_last4"]}
+
+
+def summarise(sw: xr.Dataset) -> xr.Dataset:
+    """The study's file from the sweep's combined Dataset (dims k, seed)."""
+    ks, seeds = [int(k) for k in sw.k.values], [int(s) for s in sw.seed.values]
+    spec = json.loads(sw.attrs["spec"])
+    n, weights, stratify = spec["config"]["n_grains"], spec["config"]["weights"], spec["config"]["stratify"]
+    pfs = sw.P_f_pooled.values
+    out = {"P_f0": sw.P_f.values[..., 0], "tail_decay": sw.fit_tail_decay.values, "ess": sw.ess_last4.values,
+           "ess_global": sw.ess_global_last4.values, "seconds": sw.wall_time.values,
+           "iterations": sw.iterations.values.astype(float), "converged": sw.converged.values.astype(float)}
     out["L1_to_largest_k"] = np.array([[_l1(pfs[i, j], pfs[-1, j]) for j in range(len(seeds))]
                                        for i in range(len(ks))])
     seed_l1 = np.array([np.mean([_l1(pfs[i, a], pfs[i, b]) for a in range(len(seeds))
                                  for b in range(a + 1, len(seeds))]) for i in range(len(ks))])
-    data = {name: (("k", "seed"), v) for name, v in out.items()}
+    data = {name: (("k", "seed"), np.asarray(v, float)) for name, v in out.items()}
     data["P_f"] = (("k", "seed", "f"), pfs)
     data["L1_seed_to_seed"] = (("k",), seed_l1)
     # seed spread of a one-seed value: the sample SD over seeds (2 seeds: |a - b| / sqrt 2)
@@ -68,6 +65,16 @@ def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", str
     ds.attrs.update(n_grains=n, weights=weights, stratify=int(stratify),
                     pf_grid="histogram of f = F/<F>, bins of 0.05 on [0, 8]")
     return ds
+
+
+def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", stratify: bool = False,
+        args: argparse.Namespace | None = None) -> xr.Dataset:
+    """Solve every (k, seed) as one sweep (``args``: the sweep's ``--work``, ``--workers``, ``--resume``)
+    and summarise it."""
+    if len(seeds) < 2:
+        raise ValueError("need at least two seeds for the seed-to-seed spread")
+    args = args or argparse.Namespace(out="k_bias.nc", work=None, workers=None, resume=False, quiet=True)
+    return summarise(sweeping.run(sweep_spec(ks, n, seeds, weights, stratify), "k_bias", args))
 
 
 #: every name of the file: (long_name, units[, comment]) (studies.conventions)
@@ -123,12 +130,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="data/k_bias.nc")
     ap.add_argument("--markdown", default=None)
     ap.add_argument("--quick", action="store_true", help="k = 4, 16 on 3000 grains, 2 seeds")
+    sweeping.add_arguments(ap)
     args = ap.parse_args(argv)
     ks = [4, 16] if args.quick else [int(x) for x in args.ks.split(",")]
-    n = 3000 if args.quick else args.grains
+    n = 3000 if args.quick and args.grains == ap.get_default("grains") else args.grains
     t0 = time.perf_counter()
-    ds = run(ks, n, list(range(1, max(args.seeds, 2) + 1)), args.weights, args.stratify,
-             progress=lambda m: print(m, file=sys.stderr, flush=True))
+    ds = run(ks, n, list(range(1, max(args.seeds, 2) + 1)), args.weights, args.stratify, args)
     ds.attrs["wall_seconds"] = time.perf_counter() - t0
     ds = conventions(ds, command_line(sys.argv[1:] if argv is None else argv, prog="python -m studies.k_bias"))
     ds.to_netcdf(args.out)

@@ -8,6 +8,9 @@ light-tailed proposal; no damping against damping; stress anisotropy
 <w_x>/<w_y> from 1 to 4; fabric anisotropy epsilon from 0 to 0.8 (quartered,
 phi = 0).  For the anisotropy sweeps both full and msa-1 run at two seeds, so
 the MSA-full distance can be set against the seed-to-seed spread.
+
+The points run as one sweep (:mod:`edwards_full.sweep`, a list; ``--workers``, ``--resume``, point
+files under ``--work``, default ``OUT.work/``); a point the solver refuses (k = 1) is kept as a failure.
 """
 from __future__ import annotations
 
@@ -15,77 +18,86 @@ import argparse
 import json
 import sys
 import time
-import warnings
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
-from edwards_full.fixedpoint import l1_distance, pf_histogram
+from edwards_full import SolverConfig
+from edwards_full.fixedpoint import l1_distance
 
-EDGES = np.linspace(0.0, 8.0, 161)
+from . import sweeping
+from .sweeping import EDGES
 
 
 def l1(p, q) -> float:
     return l1_distance(p, q, EDGES)
 
 
-def run_point(sweep: str, value: float, scene: Scene, cfg_kw: dict, seed: int = 1) -> tuple[dict, np.ndarray | None]:
-    rec = dict(sweep=sweep, value=float(value), method=cfg_kw.get("method", "full"), seed=seed, converged=0,
-               iterations=np.nan, P_f0=np.nan, tail=np.nan, ess=np.nan, ratio_wx_wy=np.nan, seconds=np.nan,
-               outcome="", message="")
-    pf = None
-    t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            sol = solve(scene, SolverConfig(**cfg_kw), seed=seed)
-            ds, h, s = sol.dataset, sol.result.history, sol.sample
-            pf = pf_histogram(s, EDGES)
-            rec.update(converged=int(sol.converged), iterations=len(h["residual"]), P_f0=float(ds.P_f[0]),
-                       tail=float(ds.fit_tail_decay), ess=float(h["ess"][-1]),
-                       ratio_wx_wy=s.load_ratio(),
-                       outcome=sol.result.status, message=sol.result.message)
-        except Exception as err:  # the failure is the measurement
-            rec.update(outcome=f"error:{type(err).__name__}", message=str(err)[:300])
-    names = sorted({type(w.message).__name__ for w in caught if issubclass(w.category, RuntimeWarning)
-                    or "Warning" in type(w.message).__name__})
-    rec["warnings"] = ",".join(n for n in names if n not in ("RuntimeWarning", "FutureWarning"))
-    rec["seconds"] = time.perf_counter() - t0
-    print(json.dumps(rec), file=sys.stderr, flush=True)
-    return rec, pf
+#: every field a point sets (a list sweep's points all set the same fields): the defaults of the
+#: settings and the paper's scene, which the sweeps below change one at a time
+_DEFAULTS = {"method": "full", "k": 16, "bandwidth_factor": 1.0, "proposal": SolverConfig().proposal,
+             "damping": 1.0, "stress_control": "auto", "stress.ratio": 1.0, "fabric.kind": "quartered",
+             "fabric.epsilon": 0.0, "seed": 1}
 
 
-def sweeps(quick: bool):
+def sweeps(quick: bool) -> list[tuple[str, float, dict]]:
+    """(sweep, value, the point's fields) of every point, in order."""
     n = 3000 if quick else 20_000
-    full = dict(method="full", n_grains=n, k=16, max_iter=40)
-    msa = dict(method="msa-1", n_grains=n, max_iter=40)
-    base = Scene()
+    full = {**_DEFAULTS, "n_grains": n}
+    msa = {**full, "method": "msa-1", "k": SolverConfig().k}  # the MSTE has no k: its default, unused
     pts = []
     for g in ([50, 300] if quick else [30, 100, 300, 1000]):
-        pts.append(("grains", g, base, {**full, "n_grains": g}))
-        pts.append(("grains", g, base, {**msa, "n_grains": g}))
+        pts.append(("grains", g, {**full, "n_grains": g}))
+        pts.append(("grains", g, {**msa, "n_grains": g}))
     for bw in ([0.05, 10.0] if quick else [0.02, 0.1, 0.3, 1.0, 3.0, 10.0]):
-        pts.append(("bandwidth", bw, base, {**full, "bandwidth_factor": bw}))
-    pts.append(("k", 1, base, {**full, "k": 1}))
-    pts.append(("k", 2, base, {**full, "k": 2}))
-    pts.append(("proposal-light-tail", 1, base, {**full, "proposal": "light-tail"}))
-    pts.append(("proposal-light-tail", 0, base, {**full, "proposal": "ray-gamma"}))
+        pts.append(("bandwidth", bw, {**full, "bandwidth_factor": bw}))
+    pts.append(("k", 1, {**full, "k": 1}))
+    pts.append(("k", 2, {**full, "k": 2}))
+    pts.append(("proposal-light-tail", 1, {**full, "proposal": "light-tail"}))
+    pts.append(("proposal-light-tail", 0, {**full, "proposal": "ray-gamma"}))
     for d in ([1.0, 0.5] if quick else [1.0, 0.7, 0.4]):
-        pts.append(("damping", d, base, {**full, "damping": d}))
+        pts.append(("damping", d, {**full, "damping": d}))
     for r in ([1.0, 2.0] if quick else [1.0, 1.25, 1.5, 2.0, 3.0, 4.0]):
-        sc = Scene(stress=Stress(w_x=r / (1 + r), w_y=1 / (1 + r)))
         for seed in (1, 2):
-            pts.append(("stress_ratio", r, sc, {**full, "stress_control": "auto"}, seed))
-            pts.append(("stress_ratio", r, sc, {**msa}, seed))
+            pts.append(("stress_ratio", r, {**full, "stress.ratio": r, "seed": seed}))
+            pts.append(("stress_ratio", r, {**msa, "stress.ratio": r, "seed": seed}))
     for eps in ([0.0, 0.6] if quick else [0.0, 0.2, 0.4, 0.6, 0.8]):
-        fab = Fabric() if eps == 0 else Fabric(kind="anisotropic", epsilon=eps)
-        sc = Scene(fabric=fab)
+        fab = {"fabric.kind": "quartered" if eps == 0 else "anisotropic", "fabric.epsilon": eps}
         for seed in (1, 2):
-            pts.append(("fabric_epsilon", eps, sc, {**full}, seed))
-            pts.append(("fabric_epsilon", eps, sc, {**msa}, seed))
+            pts.append(("fabric_epsilon", eps, {**full, **fab, "seed": seed}))
+            pts.append(("fabric_epsilon", eps, {**msa, **fab, "seed": seed}))
     return pts
+
+
+def sweep_spec(points: list[tuple[str, float, dict]]) -> dict:
+    """One sweep, a list of the points; a point the solver refuses (k = 1) is kept as a failure."""
+    return {"description": "stability sweeps (studies/stability.py)", "config": {"max_iter": 40},
+            "seeds": "value", "refused": "keep", "outputs": ["P_f_pooled", "load_ratio_pooled"],
+            "points": [p for _, _, p in points]}
+
+
+def records(points: list[tuple[str, float, dict]], sw: xr.Dataset) -> tuple[list[dict], list]:
+    """One record per point (and its pooled-grain P_f, None where it failed) from the combined sweep."""
+    recs, pfs = [], []
+    outcome = sweeping.error_outcome(sw)
+    bad = sweeping.failed(sw)
+    for i, (sweep, value, fields) in enumerate(points):
+        rec = dict(sweep=sweep, value=float(value), method=fields["method"], seed=fields["seed"], converged=0,
+                   iterations=np.nan, P_f0=np.nan, tail=np.nan, ess=np.nan, ratio_wx_wy=np.nan,
+                   seconds=float(sw.wall_time.values[i]), outcome=str(outcome[i]),
+                   message=str(sw.message.values[i])[:300] if bad[i] else str(sw.message.values[i]))
+        pf = None
+        if not bad[i]:  # an error is the measurement: its numbers stay NaN
+            rec.update(converged=int(sw.converged.values[i]), iterations=int(sw.iterations.values[i]),
+                       P_f0=float(sw.P_f.values[i, 0]), tail=float(sw.fit_tail_decay.values[i]),
+                       ess=float(sw.ess_final.values[i]), ratio_wx_wy=float(sw.load_ratio_pooled.values[i]))
+            pf = sw.P_f_pooled.values[i]
+        names = [w for w in str(sw.warnings.values[i]).split(", ") if "Warning" in w]
+        rec["warnings"] = ",".join(n for n in names if n not in ("RuntimeWarning", "FutureWarning"))
+        recs.append(rec)
+        pfs.append(pf)
+    return recs, pfs
 
 
 def main(argv=None) -> int:
@@ -93,15 +105,12 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="data/stability.nc")
     ap.add_argument("--figures", default="data/figures_stability")
     ap.add_argument("--quick", action="store_true")
+    sweeping.add_arguments(ap)
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    recs, pfs = [], {}
-    for pt in sweeps(args.quick):
-        sweep, value, scene, kw = pt[:4]
-        seed = pt[4] if len(pt) > 4 else 1
-        rec, pf = run_point(sweep, value, scene, kw, seed)
-        recs.append(rec)
-        pfs[(sweep, value, rec["method"], seed)] = pf
+    points = sweeps(args.quick)
+    recs, pf_list = records(points, sweeping.run(sweep_spec(points), "stability", args))
+    pfs = {(r["sweep"], r["value"], r["method"], r["seed"]): pf for r, pf in zip(recs, pf_list)}
     # MSA against full, against the seed-to-seed spread, per anisotropy value
     msa_full = []
     for sweep in ("stress_ratio", "fabric_epsilon"):
