@@ -23,21 +23,28 @@ Three parts, all with the full solver and its defaults (k = 32, jackknife weight
    e^{+l F}: the x-axis tail rate falls by about l <F> per iteration once those grains
    dominate the tail, and the law has no fixed point; with the semidefinite tilt
    lambda = (0, l) nothing grows and both rates settle.
+
+The solves of parts 1 and 2 run as one sweep (:mod:`edwards_full.sweep`, a list; ``--workers``,
+``--resume``, point files under ``--work``, default ``OUT.work/``); the trace is plain iterations,
+not solves, and stays a loop here.
 """
 from __future__ import annotations
 
 import argparse
 import json
 import sys
-import time
 import warnings
 from pathlib import Path
 
 import numpy as np
 
-from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
+import xarray as xr
+
+from edwards_full import Fabric, Scene, SolverConfig, Stress
 from edwards_full.api import solver_for
-from edwards_full.fixedpoint import SolverFailure
+from edwards_full.sweep import points_dir
+
+from . import sweeping
 
 AXIS_HALF_WIDTH = np.pi / 12
 
@@ -56,34 +63,40 @@ def reached_ratio(sample) -> float:
     return sample.load_ratio()
 
 
-def one_solve(scene: Scene, config: SolverConfig, seed: int, keep: list | None = None) -> dict:
-    """One solve and the numbers the note quotes; a failed solve is a row too, with its status.
-
-    ``keep``: a list the Solution is appended to (for the fresh-grain check)."""
-    t0 = time.perf_counter()
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        try:
-            sol = solve(scene, config, seed=seed)
-        except SolverFailure as err:
-            return {"seed": seed, "status": f"failed: {err}", "seconds": time.perf_counter() - t0,
-                    "warnings": sorted({type(w.message).__name__ for w in caught})}
-    if keep is not None:
-        keep.append(sol)
-    ds, h = sol.dataset, sol.result.history
-    return {"seed": seed, "k": config.k, "status": sol.result.status, "ratio": reached_ratio(sol.sample),
-            "lambda_x": float(ds.attrs["lambda_x"]), "lambda_y": float(ds.attrs["lambda_y"]),
-            "ess": float(h["ess"][-1]), "iterations": len(h["residual"]),
-            "P_f0": float(ds.P_f.isel(f=0)), "tail_decay": float(ds.fit_tail_decay),
-            "seconds": time.perf_counter() - t0,
-            "warnings": sorted({type(w.message).__name__ for w in caught})}
+def fabric_fields(epsilon: float) -> dict:
+    """:func:`fabric_of` as the sweep fields of a point."""
+    f = fabric_of(epsilon)
+    return {"fabric.kind": f.kind, "fabric.epsilon": f.epsilon, "fabric.quartered": f.quartered}
 
 
-def fresh_ratio(solution, chunks: int, size: int, seed: int = 7) -> dict:
-    """<w_x>/<w_y> of fresh grains drawn from the solution's law at its own lambda (not re-solved)."""
+def point(epsilon: float, ratio: float, seed: int = 1, **config) -> dict:
+    """A point of the study's sweep: the fabric :func:`fabric_of` (epsilon), <w_x>/<w_y> = ratio at <t> = 1
+    (:func:`stress_of`), the full solver's defaults unless ``config`` says otherwise."""
+    return {**fabric_fields(epsilon), "stress.ratio": float(ratio), "stress_control": "auto", "k": SolverConfig().k,
+            "tilt_form": "semidefinite", **config, "seed": int(seed)}
+
+
+def one_solve(sw, i: int, spec_point: dict) -> dict:
+    """The numbers the note quotes of point ``i`` of the combined sweep; a failed solve is a row too, with
+    its status."""
+    warns = sorted(w for w in str(sw.warnings.values[i]).split(", ") if w)
+    if sw.status.values[i] == "failed":
+        return {"seed": spec_point["seed"], "status": f"failed: {sw.message.values[i]}",
+                "seconds": float(sw.wall_time.values[i]), "warnings": warns}
+    return {"seed": spec_point["seed"], "k": spec_point["k"], "status": str(sw.status.values[i]),
+            "ratio": float(sw.load_ratio_pooled.values[i]),
+            "lambda_x": float(sw.lambda_x.values[i]), "lambda_y": float(sw.lambda_y.values[i]),
+            "ess": float(sw.ess_final.values[i]), "iterations": int(sw.iterations.values[i]),
+            "P_f0": float(sw.P_f.values[i, 0]), "tail_decay": float(sw.fit_tail_decay.values[i]),
+            "seconds": float(sw.wall_time.values[i]), "warnings": warns}
+
+
+def fresh_ratio(dataset, chunks: int, size: int, seed: int = 7) -> dict:
+    """<w_x>/<w_y> of fresh grains drawn from a solution's law (its file's dataset) at its own lambda (not
+    re-solved)."""
     from edwards_full.sampling import chunk_seed, draw_chunk, law_from_dataset
 
-    law = law_from_dataset(solution.dataset)
+    law = law_from_dataset(dataset)
     r = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -214,27 +227,38 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="data/anisotropic_stress.json")
     ap.add_argument("--markdown", default=None)
     ap.add_argument("--figure", default=None)
+    sweeping.add_arguments(ap)
     args = ap.parse_args(argv)
     if not 0 < args.epsilon < 1 or args.ratio <= 0:
         ap.error("--epsilon must lie in (0, 1) and --ratio be positive")
-    cfg = SolverConfig(method="full", n_grains=args.grains, max_iter=args.max_iter)
-    natural = []
-    for eps in [0.0] + list(args.epsilons):
-        row = one_solve(Scene(fabric=fabric_of(eps)), _with(cfg, stress_control="rescale"), seed=1)
-        natural.append({"epsilon": eps, **row})
-        print(f"natural, epsilon {eps}: ratio {row.get('ratio', float('nan')):.4f} ({row['status']})", flush=True)
-    scene = Scene(fabric=fabric_of(args.epsilon), stress=stress_of(args.ratio))
-    semi, kept = [], []
+    points = {f"natural {eps}": point(eps, 1.0, stress_control="rescale") for eps in [0.0] + list(args.epsilons)}
     for seed in range(1, args.seeds + 1):
-        semi.append(one_solve(scene, cfg, seed, keep=kept if seed == 1 else None))
-        print(f"target {args.ratio}, seed {seed}: {semi[-1]}", flush=True)
-    fresh = fresh_ratio(kept[0], args.fresh_chunks, args.fresh_grains) if kept and args.fresh_chunks else None
+        points[f"target {seed}"] = point(args.epsilon, args.ratio, seed)
+    if args.k_check:
+        points["k_check"] = point(args.epsilon, args.ratio, k=args.k_check)
+    points["antisymmetric"] = point(args.epsilon, args.ratio, tilt_form="antisymmetric")
+    points["paper_fabric"] = point(0.0, args.ratio)
+    spec = {"description": "anisotropic stress in the full solver (studies/anisotropic_stress.py)",
+            "config": {"method": "full", "n_grains": args.grains, "max_iter": args.max_iter}, "seeds": "value",
+            "outputs": ["load_ratio_pooled"], "points": list(points.values())}
+    sw = sweeping.run(spec, "anisotropic_stress", args)
+    row = {name: one_solve(sw, i, p) for i, (name, p) in enumerate(points.items())}
+    natural = [{"epsilon": eps, **row[f"natural {eps}"]} for eps in [0.0] + list(args.epsilons)]
+    for r in natural:
+        print(f"natural, epsilon {r['epsilon']}: ratio {r.get('ratio', float('nan')):.4f} ({r['status']})", flush=True)
+    semi = [row[f"target {seed}"] for seed in range(1, args.seeds + 1)]
+    for seed, r in enumerate(semi, 1):
+        print(f"target {args.ratio}, seed {seed}: {r}", flush=True)
+    fresh = None
+    if args.fresh_chunks and "ratio" in semi[0]:  # the seed-1 solution's law, from its point file
+        first = list(points).index("target 1")
+        with xr.open_dataset(points_dir(sweeping.work_dir(args) / "anisotropic_stress.nc") / f"{first}.nc") as ds:
+            fresh = fresh_ratio(ds.load(), args.fresh_chunks, args.fresh_grains)
     print(f"fresh grains: {fresh}", flush=True)
-    k_check = one_solve(scene, _with(cfg, k=args.k_check), seed=1) if args.k_check else None
+    k_check = row.get("k_check")
     print(f"k = {args.k_check}: {k_check}", flush=True)
-    anti = one_solve(scene, _with(cfg, tilt_form="antisymmetric"), seed=1)
+    anti, paper = row["antisymmetric"], row["paper_fabric"]
     print(f"antisymmetric: {anti}", flush=True)
-    paper = one_solve(Scene(stress=stress_of(args.ratio)), cfg, seed=1)
     print(f"paper fabric: {paper}", flush=True)
     traces = [trace(form, args.trace_ratio, args.trace_grains, args.trace_iter)
               for form in ("antisymmetric", "semidefinite")]
@@ -252,12 +276,6 @@ def main(argv=None) -> int:
         plot_trace(traces, args.figure)
     print(text)
     return 0
-
-
-def _with(config: SolverConfig, **changes) -> SolverConfig:
-    from dataclasses import replace
-
-    return replace(config, **changes)
 
 
 if __name__ == "__main__":
