@@ -9,7 +9,8 @@ seed mean (reported).  The sweep then solves each (method, k, grains,
 density path, bandwidth factor) once and records wall seconds to
 convergence and the errors against the reference of the same method
 family: L1 distance of P_f, P_f(0), tail decay and the Chicago-fit
-parameters.  Output: one NetCDF dataset and a Pareto chart (error against
+parameters.  References and points run as two sweeps (:mod:`edwards_full.sweep`: ``--workers``,
+``--resume``, point files under ``--work``, default ``OUT.work/``).  Output: one NetCDF dataset and a Pareto chart (error against
 seconds, log-log, one curve per method).
 """
 from __future__ import annotations
@@ -24,25 +25,35 @@ from pathlib import Path
 import numpy as np
 import xarray as xr
 
-from edwards_full import Scene, SolverConfig, solve
 from edwards_full.density import GridSpec
-from edwards_full.fixedpoint import pf_histogram
 
-EDGES = np.linspace(0.0, 8.0, 161)
+from . import sweeping
+from .sweeping import EDGES
 METRICS = ("L1_Pf", "err_Pf0", "err_tail", "err_chicago_a", "err_chicago_b", "err_chicago_c", "err_chicago_d")
 
 
-def _summary(sol) -> dict:
-    ds = sol.dataset
-    return {"pf": pf_histogram(sol.sample, EDGES), "Pf0": float(ds.P_f[0]), "tail": float(ds.fit_tail_decay),
-            **{f"chicago_{p}": float(ds[f"fit_chicago_{p}"]) for p in "abcd"}}
+REF_SEED0 = 1000  # the references' seeds: 1000, 1001, ... (the sweep points' is 7)
+SEED = 7
 
 
-def reference(method: str, n: int, seeds: list[int], k: int) -> dict:
-    runs = []
-    for seed in seeds:
-        cfg = SolverConfig(method=method, n_grains=n, k=k)
-        runs.append(_summary(solve(Scene(), cfg, seed=1000 + seed)))
+def _summary(sw: xr.Dataset, i) -> dict:
+    """What the errors compare of point ``i`` (an index into the combined sweep's arrays)."""
+    return {"pf": sw.P_f_pooled.values[i], "Pf0": float(sw.P_f.values[i][0]),
+            "tail": float(sw.fit_tail_decay.values[i]),
+            **{f"chicago_{p}": float(sw[f"fit_chicago_{p}"].values[i]) for p in "abcd"}}
+
+
+def reference_spec(n: int, seeds: list[int], k: int, methods=("msa-1", "msa-2", "full")) -> dict:
+    """The references: method x seed (seeds 1000 + s), ``n`` grains, ``k`` candidates."""
+    return {"description": "speed against accuracy: the references (studies/speed_accuracy.py)",
+            "config": {"n_grains": n, "k": k}, "seeds": "value", "outputs": ["P_f_pooled"],
+            "axes": {"method": list(methods), "seed": [REF_SEED0 + s for s in seeds]}}
+
+
+def reference(sw: xr.Dataset, method: str) -> dict:
+    """One method's reference, pooled over the seeds; its own error the standard error of the seed mean."""
+    m = list(sw.method.values).index(method)
+    runs = [_summary(sw, (m, j)) for j in range(sw.sizes["seed"])]
     ref = {"pf": np.mean([r["pf"] for r in runs], axis=0)}
     for key in ("Pf0", "tail", "chicago_a", "chicago_b", "chicago_c", "chicago_d"):
         vals = np.array([r[key] for r in runs])
@@ -59,13 +70,13 @@ def errors(s: dict, ref: dict) -> dict:
             **{f"err_chicago_{p}": abs(s[f"chicago_{p}"] - ref[f"chicago_{p}"]) for p in "abcd"}}
 
 
-def sweep_points(quick: bool):
+def sweep_points(quick: bool, grains: list[int] | None = None):
     if quick:
-        grains = [1000, 3000]
+        grains = grains or [1000, 3000]
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 4), ("full", 8)]
         bws = [1.0]
     else:
-        grains = [1000, 10_000, 100_000, 1_000_000]
+        grains = grains or [1000, 10_000, 100_000, 1_000_000]
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 2), ("full", 4), ("full", 8), ("full", 16), ("full", 32)]
         bws = [0.5, 1.0, 2.0]
     bw_grains = 3000 if quick else 100_000
@@ -79,41 +90,50 @@ def sweep_points(quick: bool):
         yield "full", 4, 300, path + "-coarse", 1.0
 
 
+def sweep_spec(points) -> dict:
+    """The sweep proper: a list of (method, k, grains, density path, bandwidth factor), seed 7, each
+    to convergence (at most 60 iterations); ``-coarse`` paths on a 160 x 8 grid."""
+    default = GridSpec()
+    rows = []
+    for method, k, n, path, bw in points:
+        coarse = path.endswith("-coarse")
+        rows.append({"method": method, "k": max(k, 2), "n_grains": n, "density_path": path.replace("-coarse", ""),
+                     "bandwidth_factor": bw, "grid.n_x": 160 if coarse else default.n_x,
+                     "grid.n_theta": 8 if coarse else default.n_theta, "seed": SEED})
+    return {"description": "speed against accuracy (studies/speed_accuracy.py)", "config": {"max_iter": 60},
+            "seeds": "value", "outputs": ["P_f_pooled", "seconds_to_convergence"], "points": rows}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="data/speed_accuracy.nc")
     ap.add_argument("--figures", default="data/figures_speed_accuracy")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--grains", default=None, help="comma-separated grain counts of the sweep (default: by --quick)")
     ap.add_argument("--ref-grains", type=int, default=None)
     ap.add_argument("--ref-seeds", type=int, default=None)
     ap.add_argument("--ref-k", type=int, default=32)
+    sweeping.add_arguments(ap)
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     ref_n = args.ref_grains or (10_000 if args.quick else 250_000)
     ref_seeds = list(range(args.ref_seeds or (2 if args.quick else 3)))
     ref_k = 16 if args.quick else args.ref_k
-    refs = {m: reference(m, ref_n, ref_seeds, ref_k) for m in ("msa-1", "msa-2", "full")}
+    ref_sw = sweeping.run(reference_spec(ref_n, ref_seeds, ref_k), "references", args)
+    refs = {m: reference(ref_sw, m) for m in ("msa-1", "msa-2", "full")}
+    points = list(sweep_points(args.quick, [int(g) for g in args.grains.split(",")] if args.grains else None))
+    sw = sweeping.run(sweep_spec(points), "points", args)
+    bad = sweeping.failed(sw)
     rows = []
-    for method, k, n, path, bw in sweep_points(args.quick):
-        extra = {}
-        if path.endswith("-coarse"):
-            extra["grid"] = GridSpec(n_x=160, n_theta=8)
-        cfg = SolverConfig(method=method, n_grains=n, k=max(k, 2), density_path=path.replace("-coarse", ""),
-                           bandwidth_factor=bw, max_iter=60, **extra)
-        t0 = time.perf_counter()
-        try:
-            sol = solve(Scene(), cfg, seed=7)
-            ok = sol.converged
-            h = sol.result.history
-            it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
-            secs = float(h["wall_time"][it])
-            err = errors(_summary(sol), refs[method])
-        except Exception as e:  # a failing point is a data point: NaN errors, reason kept
-            ok, secs, err = False, time.perf_counter() - t0, {m: float("nan") for m in METRICS}
-            print(f"{method} k={k} n={n} {path} bw={bw}: failed: {e}", file=sys.stderr)
+    for i, (method, k, n, path, bw) in enumerate(points):
+        if bad[i]:  # a failing point is a data point: NaN errors, reason kept
+            ok, secs, err = False, float(sw.wall_time.values[i]), {m: float("nan") for m in METRICS}
+            print(f"{method} k={k} n={n} {path} bw={bw}: failed: {sw.message.values[i]}", file=sys.stderr)
+        else:
+            ok, secs = bool(sw.converged.values[i]), float(sw.seconds_to_convergence.values[i])
+            err = errors(_summary(sw, i), refs[method])
         rows.append(dict(method=method if method != "full" else f"full-k{k}", n_grains=n, path=path,
                          bandwidth_factor=bw, seconds=secs, converged=int(ok), **err))
-        print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
     ds = xr.Dataset(
         {name: (("point",), np.array([r[name] for r in rows]),
                 {"long_name": name.replace("_", " "), "units": "s" if name == "seconds" else "1"})
