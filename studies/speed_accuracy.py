@@ -70,7 +70,7 @@ def errors(s: dict, ref: dict) -> dict:
             **{f"err_chicago_{p}": abs(s[f"chicago_{p}"] - ref[f"chicago_{p}"]) for p in "abcd"}}
 
 
-def sweep_points(quick: bool, grains: list[int] | None = None):
+def sweep_points(quick: bool, grains: list[int] | None = None, path_grains: int = 300):
     if quick:
         grains = grains or [1000, 3000]
         methods = [("msa-1", 0), ("msa-2", 0), ("full", 4), ("full", 8)]
@@ -87,7 +87,7 @@ def sweep_points(quick: bool, grains: list[int] | None = None):
     # the density path matters to the full solver only (the MSTE never estimates a density while it
     # iterates); the exact (scikit-learn) path is affordable on a coarse grid at a few hundred grains
     for path in ("binned", "exact"):
-        yield "full", 4, 300, path + "-coarse", 1.0
+        yield "full", 4, path_grains, path + "-coarse", 1.0
 
 
 def sweep_spec(points) -> dict:
@@ -110,6 +110,8 @@ def main(argv=None) -> int:
     ap.add_argument("--figures", default="data/figures_speed_accuracy")
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--grains", default=None, help="comma-separated grain counts of the sweep (default: by --quick)")
+    ap.add_argument("--path-grains", type=int, default=300, dest="path_grains",
+                    help="grains of the density-path points (the exact path costs grains x grid)")
     ap.add_argument("--ref-grains", type=int, default=None)
     ap.add_argument("--ref-seeds", type=int, default=None)
     ap.add_argument("--ref-k", type=int, default=32)
@@ -121,7 +123,8 @@ def main(argv=None) -> int:
     ref_k = 16 if args.quick else args.ref_k
     ref_sw = sweeping.run(reference_spec(ref_n, ref_seeds, ref_k), "references", args)
     refs = {m: reference(ref_sw, m) for m in ("msa-1", "msa-2", "full")}
-    points = list(sweep_points(args.quick, [int(g) for g in args.grains.split(",")] if args.grains else None))
+    points = list(sweep_points(args.quick, [int(g) for g in args.grains.split(",")] if args.grains else None,
+                               args.path_grains))
     sw = sweeping.run(sweep_spec(points), "points", args)
     bad = sweeping.failed(sw)
     rows = []

@@ -41,9 +41,10 @@ _DEFAULTS = {"method": "full", "k": 16, "bandwidth_factor": 1.0, "proposal": Sol
              "fabric.epsilon": 0.0, "seed": 1}
 
 
-def sweeps(quick: bool) -> list[tuple[str, float, dict]]:
-    """(sweep, value, the point's fields) of every point, in order."""
-    n = 3000 if quick else 20_000
+def sweeps(quick: bool, grains: int | None = None) -> list[tuple[str, float, dict]]:
+    """(sweep, value, the point's fields) of every point, in order (``grains``: the base population, by
+    default 3000 quick, 20 000 otherwise)."""
+    n = grains or (3000 if quick else 20_000)
     full = {**_DEFAULTS, "n_grains": n}
     msa = {**full, "method": "msa-1", "k": SolverConfig().k}  # the MSTE has no k: its default, unused
     pts = []
@@ -70,9 +71,9 @@ def sweeps(quick: bool) -> list[tuple[str, float, dict]]:
     return pts
 
 
-def sweep_spec(points: list[tuple[str, float, dict]]) -> dict:
+def sweep_spec(points: list[tuple[str, float, dict]], max_iter: int = 40) -> dict:
     """One sweep, a list of the points; a point the solver refuses (k = 1) is kept as a failure."""
-    return {"description": "stability sweeps (studies/stability.py)", "config": {"max_iter": 40},
+    return {"description": "stability sweeps (studies/stability.py)", "config": {"max_iter": max_iter},
             "seeds": "value", "refused": "keep", "outputs": ["P_f_pooled", "load_ratio_pooled"],
             "points": [p for _, _, p in points]}
 
@@ -105,11 +106,21 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="data/stability.nc")
     ap.add_argument("--figures", default="data/figures_stability")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--grains", type=int, default=None, help="the base population (default 3000 quick, 20 000)")
+    ap.add_argument("--max-iter", type=int, default=40, dest="max_iter")
+    ap.add_argument("--only", default=None, help=f"comma-separated sweeps to run ({', '.join(SWEEP_LABELS)}; "
+                    "default: all)")
     sweeping.add_arguments(ap)
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
-    points = sweeps(args.quick)
-    recs, pf_list = records(points, sweeping.run(sweep_spec(points), "stability", args))
+    points = sweeps(args.quick, args.grains)
+    if args.only:
+        only = args.only.split(",")
+        if set(only) - set(SWEEP_LABELS):
+            ap.error(f"--only: unknown sweep(s) {sorted(set(only) - set(SWEEP_LABELS))}; choose from "
+                     f"{', '.join(SWEEP_LABELS)}")
+        points = [p for p in points if p[0] in only]
+    recs, pf_list = records(points, sweeping.run(sweep_spec(points, args.max_iter), "stability", args))
     pfs = {(r["sweep"], r["value"], r["method"], r["seed"]): pf for r, pf in zip(recs, pf_list)}
     # MSA against full, against the seed-to-seed spread, per anisotropy value
     msa_full = []

@@ -1,4 +1,11 @@
-"""The studies' --quick modes run end to end (each under 2 minutes) and record what they must."""
+"""The studies' --quick modes run end to end and record what they must.
+
+The four studies that loop over scenes (stability, speed_accuracy, k_bias, anisotropic_stress) are
+sweeps (edwards_full.sweep); their tests run them on small populations (1000 grains, fewer points):
+what they check is bookkeeping and the failure flags, which small populations raise as well (and
+more readily), not the studies' numbers.  That the sweeps write the same files as the loops they
+replaced is data/sweep_studies.md.
+"""
 from __future__ import annotations
 
 import json
@@ -11,7 +18,10 @@ from studies import speed_accuracy, stability
 
 def test_stability_quick_records_every_failure_mode(tmp_path):
     out = tmp_path / "stab.nc"
-    assert stability.main(["--quick", "--out", str(out), "--figures", str(tmp_path / "figs")]) == 0
+    # the sweeps the checks below read (fabric_epsilon and damping raise no flag of their own)
+    only = "grains,bandwidth,k,proposal-light-tail,stress_ratio"
+    assert stability.main(["--quick", "--grains", "1000", "--max-iter", "15", "--only", only, "--out", str(out),
+                           "--figures", str(tmp_path / "figs"), "--quiet"]) == 0
     ds = xr.open_dataset(out)
     sweep, outcome, warn = ds.sweep.values, ds.outcome.values, ds.warnings.values
     k1 = (sweep == "k") & (ds.value.values == 1)
@@ -26,13 +36,17 @@ def test_stability_quick_records_every_failure_mode(tmp_path):
     big_bw = (sweep == "bandwidth") & (ds.value.values == 10.0)
     assert "OversmoothingWarning" in warn[big_bw][0]
     assert json.loads(ds.attrs["msa_vs_full"])
+    assert len(ds.point) == sum(p[0] in only.split(",") for p in stability.sweeps(True))  # the refused one too
     assert (tmp_path / "figs" / "stability_map.png").exists()
     assert (tmp_path / "figs" / "pf_vs_anisotropy.png").exists()
 
 
 def test_speed_accuracy_quick_writes_the_pareto_data(tmp_path):
     out = tmp_path / "sa.nc"
-    assert speed_accuracy.main(["--quick", "--out", str(out), "--figures", str(tmp_path / "figs")]) == 0
+    # the exact density path (scikit-learn) costs grains x grid: 100 grains, not 300
+    assert speed_accuracy.main(["--quick", "--ref-grains", "3000", "--grains", "300,1000", "--path-grains", "100",
+                                "--out", str(out),
+                                "--figures", str(tmp_path / "figs"), "--quiet"]) == 0
     ds = xr.open_dataset(out)
     assert np.all(ds.seconds.values > 0)
     conv = ds.converged.values == 1
@@ -46,12 +60,15 @@ def test_speed_accuracy_quick_writes_the_pareto_data(tmp_path):
 
 def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     """The k sweep's bookkeeping: zero distance of the largest k to itself, a positive seed spread,
-    every solve converged."""
+    every solve converged; run again with --resume (every point already has its file: nothing is
+    solved), the same numbers."""
     from studies import k_bias
 
     out = tmp_path / "k.nc"
-    assert k_bias.main(["--quick", "--out", str(out)]) == 0
-    ds = xr.open_dataset(out)
+    argv = ["--quick", "--grains", "1000", "--out", str(out), "--quiet"]
+    assert k_bias.main(argv) == 0
+    with xr.open_dataset(out) as f:  # closed: the --resume run below writes the file again
+        ds = f.load()
     assert list(ds.k.values) == [4, 16]
     assert np.all(ds.L1_to_largest_k.sel(k=16).values == 0)
     assert np.all(ds.L1_seed_to_seed.values > 0)
@@ -60,7 +77,13 @@ def test_k_bias_quick_measures_against_the_largest_k(tmp_path):
     from .cf_check import check_file
 
     assert check_file(out, bins=["f"]) == []
-    assert ds.attrs["history"].endswith("python -m studies.k_bias --quick --out " + str(out))
+    assert ds.attrs["history"].endswith("python -m studies.k_bias " + " ".join(argv))
+    assert (tmp_path / "k.nc.work" / "k_bias.points").is_dir()  # the sweep's point files, beside the output
+    assert k_bias.main(argv + ["--resume"]) == 0
+    with xr.open_dataset(out) as f:
+        again = f.load()
+    for name in ds.data_vars:
+        assert again[name].values.tobytes() == ds[name].values.tobytes(), name
 
 
 def test_proposal_invariance_study_flags_the_light_tail(tmp_path):

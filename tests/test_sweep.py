@@ -19,7 +19,9 @@ from edwards_full.sweep import TIMING_VARIABLES, parse_spec, point_seed, points_
 
 SPEC = {"scene": {"fabric": {"kind": "anisotropic", "quartered": False}},
         "config": {"method": "msa-1", "n_grains": 1000, "max_iter": 12, "min_iter": 3, "tol": 3.0},
-        "seed": 5, "axes": {"stress.ratio": [1.0, 1.3], "fabric.epsilon": [0.0, 0.5]}}
+        "seed": 5, "axes": {"stress.ratio": [1.0, 1.3], "fabric.epsilon": [0.0, 0.5]},
+        # requested outputs, computed on the worker from the Solution: in the bits compared below too
+        "outputs": ["P_f_pooled", "load_ratio_pooled"]}
 
 
 def _same_bits(a: xr.Dataset, b: xr.Dataset) -> None:
@@ -219,3 +221,32 @@ def test_points_start_coarse_to_fine_and_chains_in_order():
         for p in sp.points():
             pred = sp.predecessor(p)
             assert pred is None or order.index(pred) < order.index(p.index)
+
+
+def test_value_seeds_refused_points_and_outputs_are_the_solve_s(tmp_path):
+    """``"seeds": "value"``: a point of seed s is ``solve(scene, config, seed=s)`` itself (its pooled-grain
+    histogram, a requested output, the same bits as one computed from that solve); ``"refused": "keep"``:
+    a point the method refuses (k = 1) is a failed point with its error class, the others run."""
+    from edwards_full import Scene, SolverConfig, solve
+    from edwards_full.fixedpoint import pf_histogram
+    from edwards_full.sweep.outputs import POOLED_EDGES
+
+    body = {"config": {"n_grains": 1000, "max_iter": 12, "min_iter": 3, "tol": 3.0}, "seeds": "value",
+            "refused": "keep", "outputs": ["P_f_pooled", "load_ratio_pooled", "seconds_to_convergence"],
+            "points": [{"method": "msa-1", "k": 32, "seed": 3}, {"method": "full", "k": 1, "seed": 3}]}
+    sp = parse_spec(body)
+    assert [sp.seed_of(p) for p in sp.points()] == [3, 3]
+    ds = run_sweep(sp, tmp_path / "v.nc", progress=False)
+    assert list(ds.status.values) == [str(ds.status.values[0]), "failed"] and ds.status.values[0] != "failed"
+    assert list(ds.error.values) == ["", "SceneError"] and "k = 1" in ds.message.values[1]
+    assert np.all(np.isnan(ds.P_f_pooled.values[1])) and np.isnan(ds.load_ratio_pooled.values[1])
+    sol = solve(Scene(), SolverConfig(method="msa-1", n_grains=1000, max_iter=12, min_iter=3, tol=3.0), seed=3)
+    assert ds.P_f_pooled.values[0].tobytes() == pf_histogram(sol.sample, POOLED_EDGES).tobytes()
+    assert ds.load_ratio_pooled.values[0] == sol.sample.load_ratio()
+    assert "seconds_to_convergence" in ds.attrs["timing_variables"].split()
+    with pytest.raises(SweepError, match="point 1 .*k = 1"):  # the default: the sweep is refused
+        parse_spec({**body, "refused": "error"})
+    with pytest.raises(SweepError, match="unknown or repeated output"):
+        parse_spec({**body, "outputs": ["P_f_pooled", "nope"]})
+    with pytest.raises(SweepError, match="integer seed values"):
+        parse_spec({**body, "points": [{"method": "msa-1", "k": 32, "seed": 1.5}]})
