@@ -188,11 +188,17 @@ def force_tail_share(sample, q: float = 0.001, max_contacts: int = 2_000_000) ->
     step = max(1, -(-sample.n * sample.k * 4 // max_contacts))
     sub = sample if step == 1 else sample.subset(slice(0, sample.n, step))
     F, _, w = sub.contacts()
-    order = np.argsort(F)[::-1]
+    total_w, total = float(np.sum(w)), float(np.sum(w * F))
+    # only the largest forces can be in the top q: sort a generous head (argpartition), and the
+    # whole array only where that head's weight does not reach q (then the answer is the same)
+    m = min(F.size, max(1024, int(20 * q * F.size)))
+    head = np.argpartition(F, F.size - m)[F.size - m:] if m < F.size else np.arange(F.size)
+    order = head[np.argsort(F[head], kind="stable")[::-1]]
+    if m < F.size and float(np.sum(w[order])) <= q * total_w:
+        order = np.argsort(F, kind="stable")[::-1]
     F, w = F[order], w[order]
     cw = np.cumsum(w)
-    top = cw <= q * cw[-1]
-    total = float(np.sum(w * F))
+    top = cw <= q * total_w
     return float(np.sum(w[top] * F[top]) / total) if total > 0 else 0.0
 
 
@@ -212,8 +218,10 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
     off_scale = abs((mx + my) / (tx + ty) - 1.0)
     # a miss is more than 1 % and more than 4 standard errors of the grains' mean loads (n = the
     # solver's grains: the pooled iterations share them), so small populations are not flagged for noise
-    gx = np.sum(s.weight * s.w_x, axis=1)
-    gy = np.sum(s.weight * s.w_y, axis=1)
+    # the grains' spread from at most 2^17 evenly strided grain rows (a tolerance needs no more)
+    sub = s.subset(slice(0, s.n, max(1, s.n >> 17)))
+    gx = np.sum(sub.weight * sub.w_x, axis=1)
+    gy = np.sum(sub.weight * sub.w_y, axis=1)
     n = solver.config.n_grains
     d_ratio = gx / mx - gy / my
     d_scale = (gx + gy) / (mx + my)

@@ -187,9 +187,13 @@ class GrainSample:
         k = max(g.k for g in samples)
         if any(g.k != k for g in samples):
             raise ValueError("cannot concatenate samples with different k")
-        return GrainSample(statics, np.concatenate([g.s for g in samples]),
-                           np.concatenate([g.t for g in samples]),
-                           np.concatenate([g.weight for g in samples]))
+        out = GrainSample(statics, np.concatenate([g.s for g in samples]),
+                          np.concatenate([g.t for g in samples]),
+                          np.concatenate([g.weight for g in samples]))
+        if all(g.loads is not None for g in samples):  # each grain counts once: the grain-weighted mean
+            n = np.array([g.n for g in samples], float)
+            out.loads = tuple(float(np.dot(n, [g.loads[i] for g in samples]) / n.sum()) for i in (0, 1))
+        return out
 
 
 class _FrozenSample(GrainSample):
