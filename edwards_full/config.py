@@ -147,6 +147,9 @@ CONSTRAINTS: tuple[Constraint, ...] = (
     rule(lambda c: 0 < c.damping <= 1, lambda c: f"damping must lie in (0, 1], got {c.damping}"),
     rule(lambda c: c.burn_in_k == 0 or c.burn_in_k >= 2,
          lambda c: f"burn_in_k must be 0 (off) or >= 2 candidates, got {c.burn_in_k}"),
+    rule(lambda c: isinstance(c.burn_in_grains, (int, float)) and not isinstance(c.burn_in_grains, bool)
+         and 0 < c.burn_in_grains <= 1,
+         lambda c: f"burn_in_grains must be a fraction in (0, 1] of the grains, got {c.burn_in_grains!r}"),
     boolean("stratify"),
     boolean("accelerate"),
     one_of("start", "START_LAWS", "start law"),
@@ -226,6 +229,13 @@ class SolverConfig:
         towards convergence and pooling (see :class:`edwards_full.fixedpoint.FixedPointDriver`),
         so the fixed point is that of ``k``; the burn-in iterations cost about k / burn_in_k
         times less.
+    burn_in_grains : float
+        Full solver: fraction of the grains the burn-in starts on (1: all).  Below 1 the
+        burn-in's first stage steps only the first ``burn_in_grains * n_grains`` grains (at
+        least 4096; a random subset, the grains being independent draws) until its residual
+        nears its own, higher noise floor, then all of them; as for ``burn_in_k``, only
+        iterations on all grains at ``k`` count towards convergence and pooling, so the fixed
+        point is the same.
     start : {"exponential", "uniform", "half-normal"}
         Start law of the forces (a previous solution may be passed instead).
     max_iter, min_iter : int
@@ -257,6 +267,7 @@ class SolverConfig:
     accelerate: bool = True
     stratify: bool = False
     burn_in_k: int = 8
+    burn_in_grains: float = 1.0
     start: str = "exponential"
     max_iter: int = 80
     min_iter: int = 6

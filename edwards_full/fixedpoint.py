@@ -171,10 +171,19 @@ class FixedPointDriver:
             hist.setdefault(k, [])
         hist.setdefault("extrapolation", [0.0] * len(hist["residual"]))  # histories from before it existed
         hist.setdefault("candidates", [float(cfg.k)] * len(hist["residual"]))
-        # coarse burn-in (full solver): fewer candidates until the residual nears the noise floor,
-        # then config.k for good; only iterations at config.k count towards convergence and pooling
+        # coarse burn-in (full solver): a stage on fewer grains or candidates until the residual nears its
+        # noise floor, then all grains at config.k for good; only iterations of that last stage count
+        # towards convergence and pooling
         coarse_k = int(self.solver.coarse_candidates)
-        coarse = coarse_k < cfg.k and not any(c == cfg.k for c in hist["candidates"])
+        n_all = int(getattr(getattr(self.solver, "statics", None), "n", 0))
+        coarse_n = int(getattr(self.solver, "coarse_grains", n_all))
+        hist.setdefault("grains", [float(n_all)] * len(hist["residual"]))
+        # a burn-in on fewer grains (at the burn-in's k) takes the place of the one on all grains
+        stages = [(coarse_n, coarse_k)] if coarse_n < n_all or coarse_k < cfg.k else []
+        stages.append((n_all, cfg.k))
+        final = stages[-1]
+        done = [(int(n_), int(k_)) for n_, k_ in zip(hist["grains"], hist["candidates"])]
+        stage = len(stages) - 1 if final in done else max([stages.index(d) for d in done if d in stages] or [0])
         t0 = time.perf_counter() - (hist["wall_time"][-1] if hist["wall_time"] else 0.0)
         if state is None:
             state = self.solver.initial_state(start, rng)
@@ -185,13 +194,19 @@ class FixedPointDriver:
         if resume is not None:
             laws = [np.asarray(p, float) for p in resume.get("laws", [])]
             streak, converged_at = int(resume.get("streak", 0)), resume.get("converged_at")
-            coarse = bool(resume.get("coarse", coarse))
+            if "stage" in resume:
+                stage = int(resume["stage"])
+            elif "coarse" in resume:  # a checkpoint from before the stages: the k burn-in or not
+                stage = 0 if resume["coarse"] else len(stages) - 1
         it0 = len(hist["residual"])
         try:
             for it in range(it0, cfg.max_iter + cfg.n_avg):
                 previous = state
-                k_now = coarse_k if coarse else cfg.k
+                n_now, k_now = stages[stage]
+                coarse = stage < len(stages) - 1
                 self.solver.set_candidates(k_now)
+                if hasattr(self.solver, "set_grains"):
+                    self.solver.set_grains(n_now)
                 state, sample, diag = self.solver.step(state, rng)
                 pf, pf_even, pf_odd = _pf_and_halves(sample, edges)
                 floor = _l1(pf_even, pf_odd, edges) / np.sqrt(2)
@@ -202,14 +217,14 @@ class FixedPointDriver:
                 del laws[:-cfg.lag]  # the residuals look back at most lag iterations
                 jump = 0.0
                 if converged_at is None and cfg.accelerate and self.solver.supports_extrapolation:
-                    # a residual across the end of the coarse burn-in holds the change of k: not clean
-                    cands = hist["candidates"] + [float(k_now)]  # iterations 0 ... it
+                    # a residual across the end of a burn-in stage holds the change of k or grains: not clean
+                    cands = list(zip(hist["candidates"] + [float(k_now)], hist["grains"] + [float(n_now)]))
                     marks = [e if cands[i] == cands[i + 1] else 1.0 for i, e in enumerate(hist["extrapolation"])]
                     jump = aitken_factor(hist["residual"] + [r1], hist["noise_floor"] + [floor], marks)
                 mean_w_x, mean_w_y = sample.mean_loads()
                 row = dict(residual=r1, residual_lag=rlag, noise_floor=floor, mean_w_x=mean_w_x, mean_w_y=mean_w_y,
                            wall_time=time.perf_counter() - t0, extrapolation=jump, candidates=float(k_now),
-                           **diag)
+                           grains=float(n_now), **diag)
                 n_before = len(hist["residual"])
                 for k, v in row.items():
                     hist.setdefault(k, [np.nan] * n_before).append(v)
@@ -221,14 +236,18 @@ class FixedPointDriver:
                     state = self.solver.extrapolate(previous, state, jump)
                 if self.progress is not None:
                     self.progress(it, hist)
-                if coarse and ((np.isfinite(rlag) and r1 <= COARSE_SWITCH[0] * floor
-                                and rlag <= COARSE_SWITCH[1] * floor) or it + 1 >= cfg.max_iter // 2):
-                    coarse = False  # from the next iteration on: config.k
+                # iterations of this stage, this one included (the lag residual of a later stage must
+                # not reach back into the one before: its laws hold another k or another noise)
+                in_stage = _run_length(hist["grains"], hist["candidates"])
+                if coarse and ((np.isfinite(rlag) and (stage == 0 or in_stage > cfg.lag)
+                                and r1 <= COARSE_SWITCH[0] * floor and rlag <= COARSE_SWITCH[1] * floor)
+                               or it + 1 >= cfg.max_iter // 2):
+                    stage = len(stages) - 1 if it + 1 >= cfg.max_iter // 2 else stage + 1  # from the next on
                 stop = False
                 if converged_at is None:
                     ok = (it + 1 >= cfg.min_iter and np.isfinite(rlag) and jump == 0
-                          # r1 and rlag compare iterations at config.k only
-                          and hist["candidates"].count(float(cfg.k)) > cfg.lag
+                          # r1 and rlag compare iterations of the last stage (all grains, config.k) only
+                          and not coarse and in_stage > cfg.lag
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
                     if streak >= cfg.n_stable:
@@ -242,7 +261,7 @@ class FixedPointDriver:
                 # is written while pooling), so that a run resumed from it is this one
                 if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0 and not samples:
                     self.checkpoint(it, state, hist, dict(laws=laws, streak=streak, converged_at=converged_at,
-                                                          coarse=coarse))
+                                                          stage=stage))
                 if stop:
                     break
         except KeyboardInterrupt:
@@ -275,6 +294,15 @@ AITKEN_RATE = (0.5, 0.95)
 AITKEN_AGREE = 0.1
 AITKEN_ABOVE_FLOOR = 3.0
 AITKEN_MAX_JUMP = 5.0
+
+
+def _run_length(*columns) -> int:
+    """How many of the last rows the history's ``columns`` hold the same values in (the current stage's)."""
+    rows = list(zip(*columns))
+    n = 0
+    while n < len(rows) and rows[-1 - n] == rows[-1]:
+        n += 1
+    return n
 
 
 def _clean(ext, i: int) -> bool:

@@ -54,6 +54,10 @@ from .weights import Weights, normalise_log_weights, tilt_log_weights
 __all__ = ["FullSolver", "FullState", "ProposalTailWarning", "WeightDegeneracyWarning", "OversmoothingWarning",
            "KBiasWarning", "PILOT_GRAINS", "PILOT_SEED"]
 
+#: fewest grains of a burn-in stage on a fraction of them (``SolverConfig.burn_in_grains``): below it
+#: the noise floor (about 0.13 / sqrt(grains / 1000) in L1 at k = 32) says nothing of the law
+MIN_BURN_IN_GRAINS = 4096
+
 #: grains of the pilot application that fits a stored law's ``mixture`` proposal (:meth:`FullSolver.prepare_law`)
 PILOT_GRAINS = 32_768
 PILOT_SEED = 20041130
@@ -180,6 +184,9 @@ class FullSolver(Solver):
         self._theta_red = sym.reduce(statics.theta)  # (n, 4)
         self._width = statics.width  # (n,): a property, computed once here
         self._grains: kernels.FixedGrains | None = None  # what the passes read (made on the first step)
+        #: grains of the next step: all, or the first ones during a burn-in on fewer grains (the driver)
+        self.n_active = statics.n
+        self._prefix = None  # (n_active, statics, FixedGrains) of a prefix of the grains
         #: the proposal of the candidates' t (:mod:`edwards_full.proposals`)
         self.proposal = proposal_for(config)
 
@@ -263,6 +270,33 @@ class FullSolver(Solver):
     def set_candidates(self, k: int) -> None:
         self.k_active = int(k)
 
+    @property
+    def coarse_grains(self) -> int:
+        """Grains of the burn-in's first stage: ``burn_in_grains`` of them, the first ones (a random subset:
+        the grains are independent draws); all where there is none (or a subclass steps otherwise)."""
+        n, f = self.statics.n, self.config.burn_in_grains
+        if not 0 < f < 1 or type(self).step is not FullSolver.step:
+            return n
+        return min(n, max(MIN_BURN_IN_GRAINS, int(round(f * n))))
+
+    def set_grains(self, n: int) -> None:
+        self.n_active = int(n)
+
+    def _view(self, dens: DensityEstimate | None) -> tuple[GrainStatics, "kernels.FixedGrains"]:
+        """The statics and pass inputs of the active grains (the first :attr:`n_active`)."""
+        if self._grains is None:  # the grid is fixed by config and symmetry; angles never change
+            rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
+            self._grains = kernels.FixedGrains(self.statics, self._width, self._theta_red, rows,
+                                               np.ascontiguousarray(rows[:, 0, :]))
+        n = self.n_active
+        if n >= self.statics.n:
+            return self.statics, self._grains
+        if self._prefix is None or self._prefix[0] != n:  # views of the first n rows: contiguous
+            g = self._grains
+            st = self.statics.subset(slice(0, n))
+            self._prefix = (n, st, kernels.FixedGrains(st, g.width[:n], g.theta_red[:n], g.rows[:n], g.rows2[:n]))
+        return self._prefix[1], self._prefix[2]
+
     def density(self, state: FullState, sample: GrainSample) -> DensityEstimate:
         return state.density
 
@@ -313,20 +347,17 @@ class FullSolver(Solver):
             ``state.lam``, so fresh grains test whether the law's own lambda gives the
             scene's stress.
         """
-        cfg, st = self.config, self.statics
-        n = st.n
+        cfg = self.config
         k = self.k_active
         dens = state.density
-        if self._grains is None:  # the grid is fixed by config and symmetry; angles never change
-            rows = dens.theta_index(self._theta_red)[:, None, :]  # (n, 1, 4)
-            self._grains = kernels.FixedGrains(st, self._width, self._theta_red, rows,
-                                               np.ascontiguousarray(rows[:, 0, :]))
+        st, grains = self._view(dens)
+        n = st.n
         own_rows = type(self).normalise is FullSolver.normalise  # a subclass may normalise otherwise (tests)
         params = self.proposal.fused_params(state) if self.control == "rescale" and own_rows else None
         if params is not None:  # the default: one fused pass, counter-based draws (kernels.fused_candidates)
             return self._fused_step(state, rng, params, estimate)
         # pass 1: candidates and their log weights (kernels.candidates_pass, draws by the proposal)
-        s, t, G, logw = kernels.candidates_pass(self._grains, state, self.proposal, rng, k, self.chunk,
+        s, t, G, logw = kernels.candidates_pass(grains, state, self.proposal, rng, k, self.chunk,
                                                 cfg.stratify, self.upsilon_power)
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
@@ -363,7 +394,7 @@ class FullSolver(Solver):
         # pass 2: bin the weighted contacts of every candidate
         mean_F = float(mom[2] / 4)
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
-        kernels.bin_candidates(binner, self._grains, s, t, W, self.chunk)
+        kernels.bin_candidates(binner, grains, s, t, W, self.chunk)
         return self._next_state(binner, s, t, W, mean_F, dens, lam, mom), sample, diag
 
     def _next_state(self, binner: ContactBinner, s, t, W, mean_F: float, dens, lam, mom) -> FullState:
@@ -392,12 +423,14 @@ class FullSolver(Solver):
         on the candidate's index only; pass 2 bins the next density and the driver's residual
         histogram and sums the mean loads in one pass (:func:`kernels.bin_step`).
         """
-        cfg, st = self.config, self.statics
-        n, k = st.n, self.k_active
+        cfg = self.config
+        k = self.k_active
         dens = state.density
+        st, grains = self._view(dens)
+        n = st.n
         key = int(rng.integers(0, 2 ** 63))
         s, t, W, logw, ess, mom, bad = kernels.fused_candidates(
-            self._grains, dens, params, key, k, self.chunk, cfg.stratify, self.upsilon_power,
+            grains, dens, params, key, k, self.chunk, cfg.stratify, self.upsilon_power,
             cfg.weights == "jackknife")
         if bad:
             raise FloatingPointError(f"{bad} non-finite log weights")
@@ -423,17 +456,18 @@ class FullSolver(Solver):
         mean_F = float(mom[2] / 4)
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         edges = residual_grid()
-        sample.pf_halves, wx, wy = kernels.bin_step(binner, self._grains, s, t, W, self.chunk, edges.size - 1,
+        sample.pf_halves, wx, wy = kernels.bin_step(binner, grains, s, t, W, self.chunk, edges.size - 1,
                                                     1.0 / (edges[1] - edges[0]))
         sample.loads = (wx, wy)
         return self._next_state(binner, s, t, W, mean_F, dens, state.lam, mom), sample, diag
 
     def _exact_density(self, s, t, W, mean_F) -> DensityEstimate:
         """The reference path: scikit-learn on every contact (small n only)."""
-        cfg, st = self.config, self.statics
+        cfg = self.config
+        st, grains = self._view(None)
         Fc = (t[..., None] * st.ray(s)).ravel()
         shape = (st.n, s.shape[1], 4)
-        return estimate_density(Fc, np.broadcast_to(self._theta_red[:, None, :], shape).ravel(),
+        return estimate_density(Fc, np.broadcast_to(grains.theta_red[:, None, :], shape).ravel(),
                                 np.broadcast_to(W[..., None], shape).ravel(), self.symmetry,
                                 grid=cfg.grid, bandwidth_factor=cfg.bandwidth_factor, path="exact", scale=mean_F)
 

@@ -312,6 +312,8 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
              note="under a flat rescale"),
         Name("extrapolation", ("iteration",), "extrapolation", note="Aitken jump factor (0: a plain iteration)"),
         Name("candidates", ("iteration",), "candidates", note="candidate loads per grain (config.k for the MSTE)"),
+        Name("grains", ("iteration",), "grains",
+             note="grains stepped: all, but the first burn_in_grains of them in a burn-in on fewer"),
         Name("tilt_reached", ("iteration",), "tilt reached", note="1 where the multipliers met the target"),
         Name("ess_min", ("iteration",), "ess min", note="full solver: smallest per-grain ESS fraction"),
         Name("tail_log_weight_slope", ("iteration",), "tail log weight slope",

@@ -257,6 +257,14 @@ class Solver(ABC):
     def set_candidates(self, k: int) -> None:
         """Candidates per grain of the next :meth:`step` (set by the driver; ignored by default)."""
 
+    @property
+    def coarse_grains(self) -> int:
+        """Grains stepped during the burn-in's first stage; all of :attr:`statics` where there is none."""
+        return self.statics.n
+
+    def set_grains(self, n: int) -> None:
+        """Step only the first ``n`` grains (set by the driver during a burn-in; ignored by default)."""
+
     def extrapolate(self, old, new, c: float):
         """Jump along the last step by ``c`` (see :attr:`supports_extrapolation`)."""
         raise NotImplementedError(f"{type(self).__name__} does not extrapolate")
