@@ -152,6 +152,7 @@ CONSTRAINTS: tuple[Constraint, ...] = (
          lambda c: f"burn_in_grains must be a fraction in (0, 1] of the grains, got {c.burn_in_grains!r}"),
     boolean("stratify"),
     boolean("accelerate"),
+    boolean("pool_streak"),
     one_of("start", "START_LAWS", "start law"),
     rule(lambda c: c.max_iter >= 1 and c.min_iter >= 1 and c.max_iter >= c.min_iter, "need 1 <= min_iter <= max_iter"),
     rule(lambda c: c.tol > 0, "tol must be positive"),
@@ -225,12 +226,13 @@ class SolverConfig:
         last step by mu / (1 - mu) (see :class:`edwards_full.fixedpoint.FixedPointDriver`).
     burn_in_k : int
         Full solver: candidates per grain during the burn-in, while the residual is far
-        above the noise floor (0 or >= k: always ``k``).  Only iterations at ``k`` count
-        towards convergence and pooling (see :class:`edwards_full.fixedpoint.FixedPointDriver`),
+        above the noise floor (0 or >= k: always ``k``, the default).  Only iterations at ``k``
+        count towards convergence and pooling (see :class:`edwards_full.fixedpoint.FixedPointDriver`),
         so the fixed point is that of ``k``; the burn-in iterations cost about k / burn_in_k
-        times less.
+        times less, but the last stage must then walk from burn_in_k's fixed point (its 1/k bias)
+        to k's: measured slower than the burn-in on fewer grains at ``k`` (data/benchmark.md, issue 16).
     burn_in_grains : float
-        Full solver: fraction of the grains the burn-in starts on (1: all).  Below 1 the
+        Full solver: fraction of the grains the burn-in runs on (1: all; default 1/8).  Below 1 the
         burn-in's first stage steps only the first ``burn_in_grains * n_grains`` grains (at
         least 4096; a random subset, the grains being independent draws) until its residual
         nears its own, higher noise floor, then all of them; as for ``burn_in_k``, only
@@ -247,6 +249,10 @@ class SolverConfig:
         Consecutive iterations that must pass.
     n_avg : int
         Iterations pooled after convergence.
+    pool_streak : bool
+        The ``n_stable`` iterations of the convergence streak count among the ``n_avg``
+        pooled ones (they passed the convergence test: plain iterations at the fixed point),
+        so only ``n_avg - n_stable`` more are run; False: ``n_avg`` after the streak.
     """
 
     method: str = "full"
@@ -266,8 +272,8 @@ class SolverConfig:
     damping: float = 1.0
     accelerate: bool = True
     stratify: bool = False
-    burn_in_k: int = 8
-    burn_in_grains: float = 1.0
+    burn_in_k: int = 0
+    burn_in_grains: float = 0.125
     start: str = "exponential"
     max_iter: int = 80
     min_iter: int = 6
@@ -275,6 +281,7 @@ class SolverConfig:
     lag: int = 4
     n_stable: int = 2
     n_avg: int = 4
+    pool_streak: bool = False
 
     def __post_init__(self) -> None:
         for constraint in CONSTRAINTS:  # in order: the first that fails names the problem

@@ -26,6 +26,10 @@ last step by c = mu / (1 - mu) (Aitken's extrapolation, ``solver.extrapolate``;
 ``SolverConfig.accelerate``).  Jumps stop once the residual nears the floor, so
 the iterations the convergence test passes, and those pooled, are plain ones:
 the fixed point is unchanged, only reached sooner.
+
+Pooling.  The ``n_avg`` iterations pooled are, with ``SolverConfig.pool_streak``, the convergence
+streak's own ``n_stable`` (plain iterations of the last stage whose residuals passed the test) and
+those after them; without it, ``n_avg`` iterations after the streak.
 """
 from __future__ import annotations
 
@@ -189,6 +193,7 @@ class FixedPointDriver:
             state = self.solver.initial_state(start, rng)
         laws: list[np.ndarray] = []
         samples: list[GrainSample] = []
+        streak_samples: list[GrainSample] = []  # the current streak's samples (pool_streak)
         sample = None
         streak, converged_at, status, message = 0, None, "not-converged", ""
         if resume is not None:
@@ -239,8 +244,9 @@ class FixedPointDriver:
                 # iterations of this stage, this one included (the lag residual of a later stage must
                 # not reach back into the one before: its laws hold another k or another noise)
                 in_stage = _run_length(hist["grains"], hist["candidates"])
+                switch = COARSE_SWITCH if k_now < cfg.k else GRAINS_SWITCH
                 if coarse and ((np.isfinite(rlag) and (stage == 0 or in_stage > cfg.lag)
-                                and r1 <= COARSE_SWITCH[0] * floor and rlag <= COARSE_SWITCH[1] * floor)
+                                and r1 <= switch[0] * floor and rlag <= switch[1] * floor)
                                or it + 1 >= cfg.max_iter // 2):
                     stage = len(stages) - 1 if it + 1 >= cfg.max_iter // 2 else stage + 1  # from the next on
                 stop = False
@@ -250,8 +256,12 @@ class FixedPointDriver:
                           and not coarse and in_stage > cfg.lag
                           and r1 <= cfg.tol * floor and rlag <= cfg.tol * floor)
                     streak = streak + 1 if ok else 0
+                    if cfg.pool_streak:  # the streak's iterations passed the test: plain, at the fixed point
+                        streak_samples = (streak_samples + [sample])[-cfg.n_avg:] if ok else []
                     if streak >= cfg.n_stable:
                         converged_at = it
+                        samples.extend(streak_samples)  # pooled with those after them (pool_streak)
+                        stop = len(samples) >= cfg.n_avg
                     elif it + 1 >= cfg.max_iter:
                         stop = True
                 else:
@@ -259,7 +269,9 @@ class FixedPointDriver:
                     stop = len(samples) >= cfg.n_avg
                 # a checkpoint holds everything the next iteration needs (not the pooled grains: none
                 # is written while pooling), so that a run resumed from it is this one
-                if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0 and not samples:
+                # (nor in a streak whose grains would be pooled: a resumed run could not pool them)
+                if self.checkpoint is not None and (it + 1) % self.checkpoint_every == 0 and not samples \
+                        and not streak_samples:
                     self.checkpoint(it, state, hist, dict(laws=laws, streak=streak, converged_at=converged_at,
                                                           stage=stage))
                 if stop:
@@ -288,6 +300,10 @@ class FixedPointDriver:
 #: the coarse burn-in ends once the residual and the lag residual are at most these many noise floors
 #: (the lag residual sees the slow mode, which a one-step residual near the floor does not)
 COARSE_SWITCH = (2.0, 3.0)
+#: the same for a burn-in on fewer grains at config.k: its fixed point is the last stage's, so it runs
+#: until its own residuals pass the convergence test's bound (``tol`` = 1.5 floors, the default), each
+#: of its iterations costing the fraction of grains it steps
+GRAINS_SWITCH = (1.5, 1.5)
 
 #: Aitken extrapolation: contraction rates accepted, their agreement, distance above the floor, largest jump
 AITKEN_RATE = (0.5, 0.95)

@@ -5,7 +5,8 @@
 With ``--plain`` the full solve is repeated without the Aitken acceleration
 of the burn-in (``SolverConfig(accelerate=False)``), with ``--numpy`` on the
 numpy path (no numba kernels; without numba installed every run is), with
-``--no-burn-in`` with every iteration at k candidates (``burn_in_k = 0``).  The
+``--no-burn-in`` with every iteration on all grains at k candidates (``burn_in_grains = 1``,
+``burn_in_k = 0``).  The
 kernels are compiled by a tiny warm-up solve first, so compilation is not
 timed.  Reports, for each method: seconds from the call of ``solve`` to the iteration
 where convergence was declared, seconds per iteration, and the final
@@ -46,7 +47,7 @@ def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     finally:
         _kernels.ENABLED = before
     h = sol.result.history
-    bench.histories[(method, kw.get("accelerate", True), kernels, kw.get("burn_in_k", 8))] = h
+    bench.histories[(method, kernels, tuple(sorted(kw.items())))] = h
     kw = {**kw, "kernels": bool(kernels and before)}
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
@@ -66,7 +67,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plain", action="store_true", help="also time the full solver without acceleration")
     ap.add_argument("--numpy", action="store_true", help="also time the full solver without the numba kernels")
     ap.add_argument("--no-burn-in", action="store_true", dest="no_burn_in",
-                    help="also time the full solver without the coarse burn-in (burn_in_k = 0)")
+                    help="also time the full solver without the burn-in (burn_in_grains = 1, burn_in_k = 0)")
     ap.add_argument("--jsonl", default=None, help="append the rows to this file")
     ap.add_argument("--baseline", default="data/fixed_point_baseline.json",
                     help="the fixed point to hold the solutions against ('' for none)")
@@ -83,12 +84,12 @@ def main(argv=None) -> int:
     if args.numpy:  # the same full solve on the numpy path (no compiled kernels)
         rows.append(bench("full", args.grains, args.seed, kernels=False, k=args.k))
     if args.no_burn_in:  # every iteration at k candidates
-        rows.append(bench("full", args.grains, args.seed, k=args.k, burn_in_k=0))
+        rows.append(bench("full", args.grains, args.seed, k=args.k, burn_in_k=0, burn_in_grains=1.0))
     ratio = rows[2]["seconds_to_convergence"] / rows[0]["seconds_to_convergence"]
     # at equal final residual: the full solver's residual (and lag residual) first at or below the
     # residual msa-1 converged with (its noise floor is higher: one candidate per grain)
     target = rows[0]["final_residual"]
-    h = bench.histories[("full", True, True, 8)]
+    h = bench.histories[("full", True, (("k", args.k),))]
     r, rl, wall, cand = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time", "candidates"))
     # only iterations at the full k count: a coarse burn-in iteration's residual says nothing of k's bias
     hit = np.nonzero((r <= target) & (rl <= 1.5 * target) & (cand == args.k))[0]
@@ -100,7 +101,7 @@ def main(argv=None) -> int:
                "full_over_msa1_time_ratio_at_equal_residual": t_eq / rows[0]["seconds_to_convergence"]}
     for extra in rows[3:]:  # the variants against the default full solve, same run
         tag = ("plain" if extra.get("accelerate") is False else
-               "no_burn_in" if extra.get("burn_in_k") == 0 else "numpy")
+               "no_burn_in" if extra.get("burn_in_grains") == 1.0 else "numpy")
         summary[f"full_{tag}_over_default_time_ratio"] = (extra["seconds_to_convergence"]
                                                           / rows[2]["seconds_to_convergence"])
     try:
@@ -111,13 +112,14 @@ def main(argv=None) -> int:
     checks, records = [], []
     for r in rows:
         rec = r.pop("_record")
-        records.append({"method": r["method"], **{k: r[k] for k in ("accelerate", "burn_in_k", "kernels") if k in r},
+        records.append({"method": r["method"],
+                        **{k: r[k] for k in ("accelerate", "burn_in_k", "burn_in_grains", "kernels") if k in r},
                         **rec})
         if base is not None and r["method"] in base["methods"] and r["n_grains"] == base["n_grains"]:
             c = fixed_point.compare(rec, base, r["method"])
-            c["variant"] = {k: r[k] for k in ("accelerate", "burn_in_k", "kernels") if k in r}
+            c["variant"] = {k: r[k] for k in ("accelerate", "burn_in_k", "burn_in_grains", "kernels") if k in r}
             checks.append(c)
-    full = next((c for c in checks if c["method"] == "full" and not c["variant"].get("burn_in_k") == 0), None)
+    full = next((c for c in checks if c["method"] == "full" and not c["variant"].get("burn_in_grains") == 1.0), None)
     if full is not None:
         ok = full["L1_to_baseline_mean"] <= 1e-3
         summary["full_L1_to_baseline_mean"] = full["L1_to_baseline_mean"]

@@ -114,7 +114,9 @@ def main(argv=None) -> int:
         base = load(args.against or args.out)
         recs = json.loads(Path(args.records).read_text())
         for m in dict.fromkeys(r["method"] for r in recs):
-            mine = [r for r in recs if r["method"] == m and r.get("burn_in_k", 8) != 0]
+            # not the no-burn-in variant (benchmark --no-burn-in: burn_in_grains 1, before issue 16 burn_in_k 0)
+            mine = [r for r in recs if r["method"] == m and r.get("burn_in_grains") != 1.0
+                    and not ("burn_in_grains" not in r and r.get("burn_in_k", 8) == 0)]
             if m in base["methods"] and mine:
                 print(json.dumps(compare(mine, base, m)))
         return 0

@@ -1,0 +1,123 @@
+"""Solver variants against the default, interleaved in one run: time, iterations and the fixed point.
+
+    python -m studies.speed_ab --grains 250000 --seeds 7,8 --variants default,grains16,grains16+pool
+
+For every seed, every variant is solved in turn (A/B interleaved, so a shared machine's load falls on
+all alike), the paper's scene, full solver.  Reported per solve: seconds to convergence, seconds
+with the pooled iterations (the call of ``solve``), CPU seconds, iterations (and those of the
+burn-in, on fewer grains or candidates), the final residual and noise floor; per seed the L1 of each
+variant's P_f to the default's at the same seed (the same grains: what the algorithm moved) beside
+the default's own noise floor; and each variant's P_f and scalars against ``--baseline``
+(:func:`studies.fixed_point.compare`: the solutions before the speed work, issue 16).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from edwards_full import Scene, SolverConfig, solve
+from edwards_full.fixedpoint import l1_distance
+
+from . import fixed_point
+
+#: the variants, as SolverConfig changes from the default
+OLD = dict(burn_in_grains=1.0, burn_in_k=8, pool_streak=False)  # the schedule before issue 16's
+VARIANTS = {
+    "default": {},
+    "old": OLD,
+    "pool": {**OLD, "pool_streak": True},  # one change at a time against "old"
+    "grains8": {**OLD, "burn_in_grains": 0.125, "burn_in_k": 0},
+    "grains16": {**OLD, "burn_in_grains": 0.0625, "burn_in_k": 0},
+    "grains16k8": {**OLD, "burn_in_grains": 0.0625},
+    "grains16+pool": {**OLD, "burn_in_grains": 0.0625, "burn_in_k": 0, "pool_streak": True},
+    "grains32+pool": {**OLD, "burn_in_grains": 0.03125, "burn_in_k": 0, "pool_streak": True},
+}
+
+
+def one(variant: str, n: int, seed: int, k: int) -> dict:
+    t0, c0 = time.perf_counter(), time.process_time()
+    sol = solve(Scene(), SolverConfig(method="full", n_grains=n, k=k, **VARIANTS[variant]), seed=seed)
+    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    h = sol.result.history
+    it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
+    g, c = np.asarray(h["grains"]), np.asarray(h["candidates"])
+    coarse = (g < n) | (c < k)
+    return {"variant": variant, "config": VARIANTS[variant], "seed": seed, "n_grains": n,
+            "converged": bool(sol.converged), "iterations": int(it + 1), "burn_in_iterations": int(coarse.sum()),
+            "iterations_run": len(h["wall_time"]), "seconds_to_convergence": float(h["wall_time"][it]),
+            "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
+            "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
+            "_record": fixed_point.record(sol, total)}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--grains", type=int, default=250_000)
+    ap.add_argument("--seeds", default="7,8")
+    ap.add_argument("--k", type=int, default=32)
+    ap.add_argument("--variants", default="old,default")
+    ap.add_argument("--baseline", default="data/fixed_point_baseline.json")
+    ap.add_argument("--jsonl", default=None, help="append the rows to this file")
+    args = ap.parse_args(argv)
+    variants = args.variants.split(",")
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown:
+        ap.error(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
+    base = fixed_point.load(args.baseline) if args.baseline else None
+    with warnings.catch_warnings():  # compile the kernels outside the timing
+        warnings.simplefilter("ignore")
+        solve(Scene(), SolverConfig(method="full", n_grains=500, max_iter=2, min_iter=1), seed=0)
+    rows, lines = [], []
+    for seed in (int(s) for s in args.seeds.split(",")):
+        first = None
+        for v in variants:
+            r = one(v, args.grains, seed, args.k)
+            rec = r.pop("_record")
+            r["load_average"] = os.getloadavg()[0]
+            if first is None:
+                first = (v, rec, r["noise_floor"])
+            r[f"L1_to_{first[0]}_same_seed"] = l1_distance(np.asarray(rec["P_f"]), np.asarray(first[1]["P_f"]))
+            r[f"{first[0]}_noise_floor"] = first[2]
+            if base is not None:
+                c = fixed_point.compare(rec, base, "full")
+                r["vs_baseline"] = {key: c[key] for key in ("L1_to_baseline_mean", "baseline_L1_seed_to_mean",
+                                                           "P_f0", "z_P_f0", "tail_decay", "z_tail_decay",
+                                                           "lambda_x", "z_lambda_x")}
+            r["_rec"] = rec
+            rows.append(r)
+            line = json.dumps({k: v2 for k, v2 in r.items() if k != "_rec"})
+            print(line, flush=True)
+            lines.append(line)
+    summary = {"summary": {}}
+    for v in variants:
+        mine = [r for r in rows if r["variant"] == v]
+        s = {key: float(np.mean([r[key] for r in mine])) for key in
+             ("seconds_to_convergence", "seconds_total_with_pooling", "cpu_seconds_total_with_pooling",
+              "iterations", "burn_in_iterations", "iterations_run")}
+        ref = [r for r in rows if r["variant"] == variants[0]]
+        s["ratio_total_to_first"] = float(np.mean([a["seconds_total_with_pooling"] / b["seconds_total_with_pooling"]
+                                                   for a, b in zip(mine, ref)]))
+        s["ratio_cpu_to_first"] = float(np.mean([a["cpu_seconds_total_with_pooling"]
+                                                 / b["cpu_seconds_total_with_pooling"] for a, b in zip(mine, ref)]))
+        if base is not None:
+            c = fixed_point.compare([r["_rec"] for r in mine], base, "full")
+            s["vs_baseline_seeds_pooled"] = {key: c[key] for key in ("L1_to_baseline_mean", "z_P_f0",
+                                                                     "z_tail_decay", "z_lambda_x")}
+        summary["summary"][v] = s
+    line = json.dumps(summary)
+    print(line)
+    lines.append(line)
+    if args.jsonl:
+        with open(args.jsonl, "a") as fh:
+            fh.write("\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
