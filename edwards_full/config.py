@@ -234,7 +234,8 @@ class SolverConfig:
     burn_in_grains : float
         Full solver: fraction of the grains the burn-in runs on (1: all; default 1/8).  Below 1 the
         burn-in's first stage steps only the first ``burn_in_grains * n_grains`` grains (at
-        least 4096; a random subset, the grains being independent draws) until its residual
+        least 4096, and none below 8192 grains; a random subset, the grains being independent
+        draws) until its residual
         nears its own, higher noise floor, then all of them; as for ``burn_in_k``, only
         iterations on all grains at ``k`` count towards convergence and pooling, so the fixed
         point is the same.

@@ -275,9 +275,10 @@ class FullSolver(Solver):
         """Grains of the burn-in's first stage: ``burn_in_grains`` of them, the first ones (a random subset:
         the grains are independent draws); all where there is none (or a subclass steps otherwise)."""
         n, f = self.statics.n, self.config.burn_in_grains
-        if not 0 < f < 1 or type(self).step is not FullSolver.step:
+        m = max(MIN_BURN_IN_GRAINS, int(round(f * n)))
+        if not 0 < f < 1 or type(self).step is not FullSolver.step or 2 * m > n:  # none worth a stage
             return n
-        return min(n, max(MIN_BURN_IN_GRAINS, int(round(f * n))))
+        return m
 
     def set_grains(self, n: int) -> None:
         self.n_active = int(n)

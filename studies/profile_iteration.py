@@ -87,7 +87,8 @@ def profile(method: str, n: int, warm: int, iterations: int, seed: int = 1) -> d
     from edwards_full.fixedpoint import FixedPointDriver
     from edwards_full.solver import METHODS
 
-    cfg = SolverConfig(method=method, n_grains=n, burn_in_k=0, max_iter=warm, min_iter=warm, n_avg=1)
+    kw = dict(burn_in_k=0, burn_in_grains=1.0) if method == "full" else {}  # every iteration on all grains at k
+    cfg = SolverConfig(method=method, n_grains=n, max_iter=warm, min_iter=warm, n_avg=1, **kw)
     rng = np.random.default_rng(seed)
     solver_cls = METHODS[method]
     solver = solver_cls.build(Scene(), cfg, rng)
@@ -135,6 +136,46 @@ def profile(method: str, n: int, warm: int, iterations: int, seed: int = 1) -> d
     return {"method": method, "n_grains": n, "iterations_timed": its, "phases": rows}
 
 
+def whole_solve(method: str, n: int, seed: int = 7, **changes) -> dict:
+    """The whole ``solve`` at the default schedule: each stage's iterations and seconds, the pooled
+    iterations, and what follows the driver (the pooled sample's concatenation and the result's checks)."""
+    from edwards_full import Scene, SolverConfig, fixedpoint, solve
+
+    run = fixedpoint.FixedPointDriver.run
+    spans = {}
+
+    def timed_run(self, *a, **kw):
+        spans["start"], c0 = time.perf_counter(), time.process_time()
+        try:
+            return run(self, *a, **kw)
+        finally:
+            spans["end"], spans["driver_cpu"] = time.perf_counter(), time.process_time() - c0
+
+    fixedpoint.FixedPointDriver.run = timed_run
+    try:
+        w0, c0 = time.perf_counter(), time.process_time()
+        sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **changes), seed=seed)
+        wall, cpu = time.perf_counter() - w0, time.process_time() - c0
+    finally:
+        fixedpoint.FixedPointDriver.run = run
+    h = sol.result.history
+    t = np.diff(np.r_[0.0, h["wall_time"]])
+    g = np.asarray(h.get("grains", [n] * t.size), float)
+    c = np.asarray(h["candidates"], float)
+    conv = sol.result.converged_at
+    stages = {}
+    for key in dict.fromkeys(zip(g, c)):
+        sel = (g == key[0]) & (c == key[1])
+        stages[f"{int(key[0])} grains, k = {int(key[1])}"] = {"iterations": int(sel.sum()), "wall": float(t[sel].sum())}
+    pooled = np.arange(t.size) > (conv if conv is not None else t.size)
+    return {"method": method, "n_grains": n, "seed": seed, "changes": changes, "wall": wall, "cpu": cpu,
+            "converged_at": conv, "stages": stages,
+            "pooled": {"iterations": int(pooled.sum()), "wall": float(t[pooled].sum())},
+            "before_driver (grains, statics)": spans["start"] - w0,
+            "driver": {"wall": spans["end"] - spans["start"], "cpu": spans["driver_cpu"]},
+            "after_driver (pooled sample, checks)": w0 + wall - spans["end"]}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grains", type=int, default=250_000)
@@ -142,6 +183,8 @@ def main(argv=None) -> int:
     ap.add_argument("--iterations", type=int, default=3)
     ap.add_argument("--methods", default="full,msa-1")
     ap.add_argument("--label", default="")
+    ap.add_argument("--solve", action="store_true",
+                    help="profile the whole solve at the default schedule instead: stages, pooling, after the driver")
     args = ap.parse_args(argv)
     from edwards_full import Scene, SolverConfig, solve
     with warnings.catch_warnings():  # compile the kernels outside the timing
@@ -149,7 +192,7 @@ def main(argv=None) -> int:
         for m in args.methods.split(","):
             solve(Scene(), SolverConfig(method=m, n_grains=500, max_iter=3, min_iter=1), seed=0)
     for m in args.methods.split(","):
-        res = profile(m, args.grains, args.warm, args.iterations)
+        res = whole_solve(m, args.grains) if args.solve else profile(m, args.grains, args.warm, args.iterations)
         res["label"] = args.label
         print(json.dumps(res))
     return 0

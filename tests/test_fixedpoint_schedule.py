@@ -47,11 +47,13 @@ def test_burn_in_on_fewer_grains_keeps_the_fixed_point(plain):
 
 
 def test_burn_in_grains_has_a_floor_of_grains():
-    """A fraction that would leave fewer than MIN_BURN_IN_GRAINS grains steps that many."""
-    with pytest.warns(NonConvergenceWarning):  # three iterations: only the first is looked at
-        sol = solve(Scene(), SolverConfig(**{**PLAIN, "n_grains": 8000, "burn_in_grains": 0.1, "max_iter": 3,
-                                             "min_iter": 1}), seed=2)
-    assert sol.result.history["grains"][0] == MIN_BURN_IN_GRAINS
+    """A fraction that would leave fewer than MIN_BURN_IN_GRAINS grains steps that many, where that is
+    at most half of the grains; otherwise there is no burn-in stage."""
+    for n, first in ((10_000, MIN_BURN_IN_GRAINS), (8000, 8000)):
+        with pytest.warns(NonConvergenceWarning):  # three iterations: only the first is looked at
+            sol = solve(Scene(), SolverConfig(**{**PLAIN, "n_grains": n, "burn_in_grains": 0.1, "max_iter": 3,
+                                                 "min_iter": 1}), seed=2)
+        assert sol.result.history["grains"][0] == first
 
 
 def test_pool_streak_pools_the_streak_and_keeps_the_fixed_point(plain):
