@@ -323,7 +323,7 @@ class ZFullSolver(FullSolver):
         weights = Weights.from_log(logw, jackknife=cfg.weights == "jackknife")
         W, ess = weights.w, weights.ess
         diag = dict(ess=float(ess.mean()), ess_min=float(ess.min()), ess_global=float(weights.ess_global),
-                    tail_log_weight_slope=_tail_slope(logw, u_all * (0.5 * dens.tail_slope / dens.scale)),
+                    tail_log_weight_slope=_tail_slope(logw, u_all) / (0.5 * dens.tail_slope / dens.scale),
                     tail_rate=float(dens.tail_slope), lambda_x=float(lam[0]), lambda_y=float(lam[1]),
                     tilt_reached=float(self.tilt_reached))
         if weights.jackknifed:
@@ -334,13 +334,16 @@ class ZFullSolver(FullSolver):
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
         n = self.grains.n
-        t = w_x + w_y
+        # sums over (n, k) arrays by einsum, without temporaries: at 250 000 grains each fresh (n, k)
+        # array is 64 MB of page faults, which cost more than the arithmetic
+        sum_wt = float(np.einsum("ij,ij->", W, w_x) + np.einsum("ij,ij->", W, w_y))
+        sum_wtt = float(np.einsum("ij,ij,ij->", W, w_x, w_x) + 2.0 * np.einsum("ij,ij,ij->", W, w_x, w_y)
+                        + np.einsum("ij,ij,ij->", W, w_y, w_y))
         growth = 1.0
         if self.control == "rescale" or self.hybrid:
-            growth = float(np.einsum("ij,ij->", W, t) / (n * self.target.sum()))
+            growth = sum_wt / (n * float(self.target.sum()))
             diag["growth"] = growth
-            for a in (u_all, t):
-                a /= growth
+            u_all /= growth
         off = self.grains.offsets
         blocks = []
         for b, cone in enumerate(self.grains.blocks):
@@ -394,11 +397,11 @@ class ZFullSolver(FullSolver):
         if cfg.damping < 1.0:
             new_dens = _mix(dens, new_dens, cfg.damping)
         # moments for the next proposal (weights sum to 1 per grain)
-        tm = float(np.einsum("ij,ij->", W, t) / n)
-        tv = float(np.einsum("ij,ij->", W, t * t) / n - tm * tm)
+        tm = sum_wt / growth / n  # t = w_x + w_y after the rescale
+        tv = sum_wtt / (growth * growth) / n - tm * tm
         moments = {blk.z: _moments(blk.weight, blk.u) for blk in blocks}
         um = sum_wu / n
-        uv = float(np.einsum("ij,ij->", W, u_all * u_all) / n - um * um)
+        uv = float(np.einsum("ij,ij,ij->", W, u_all, u_all) / n - um * um)
         return ZFullState(new_dens, lam, tm, tv, um, uv, moments), sample, diag
 
     # -- what the files need --------------------------------------------------------------------------
@@ -412,7 +415,7 @@ def _moments(W: np.ndarray, u: np.ndarray) -> tuple[float, float]:
     """Weighted mean and variance of u over grains whose weights sum to 1 each."""
     n = W.shape[0]
     m1 = float(np.einsum("ij,ij->", W, u) / n)
-    return m1, float(np.einsum("ij,ij->", W, u * u) / n - m1 * m1)
+    return m1, float(np.einsum("ij,ij,ij->", W, u, u) / n - m1 * m1)
 
 
 def _has_z_fabric(scene: Scene) -> bool:
