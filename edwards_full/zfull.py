@@ -51,7 +51,7 @@ from . import kernels
 from .config import SolverConfig
 from .density import ContactBinner
 from .errors import ConfigError
-from .full import PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
+from .full import MIN_BURN_IN_GRAINS, PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
 from .population import GrainSample
 from .scene import Scene
 from .solver import Rule, StoredLaw
@@ -160,7 +160,39 @@ class ZFullSolver(FullSolver):
         self._theta_red = [sym.reduce(b.theta) for b in statics.blocks]  # per block (n_z, z)
         self._load_coef = [_load_coefficients(b) for b in statics.blocks]  # w/u = c0 + y . c, (n_z, 2, 1 + d)
         self._rows: list[np.ndarray] | None = None
+        self._prefix = None  # (n_active, grains, load coefficients, rows, reduced angles) of a burn-in stage
         self.slice_acceptance: dict[int, float] = {}
+
+    @property
+    def n_grains(self) -> int:
+        """Grains of every z (``statics`` holds the four-contact ones only): the driver's full stage."""
+        return self.grains.n
+
+    @property
+    def coarse_grains(self) -> int:
+        """Grains of the burn-in's first stage (``burn_in_grains`` of them, as the full solver's): the first
+        grains of every z in proportion (each block's grains are independent draws)."""
+        n, f = self.grains.n, self.config.burn_in_grains
+        m = max(MIN_BURN_IN_GRAINS, int(round(f * n)))
+        if not 0 < f < 1 or type(self).step is not ZFullSolver.step or 2 * m > n:
+            return n
+        return m
+
+    def _active(self) -> tuple[ZGrains, list, list, list]:
+        """The grains the next step takes (the first of each block, ``n_active`` in all, in proportion to
+        the blocks' sizes by largest remainder) with their load coefficients, grid rows and reduced angles."""
+        n, m = self.grains.n, min(int(getattr(self, "n_active", self.grains.n)), self.grains.n)
+        if m >= n:
+            return self.grains, self._load_coef, self._rows, self._theta_red
+        if self._prefix is None or self._prefix[0] != m:
+            sizes = np.array([b.n for b in self.grains.blocks])
+            share = sizes * m / n
+            take = np.floor(share).astype(int)
+            take[np.argsort(take - share)[:m - int(take.sum())]] += 1  # largest remainders
+            G = ZGrains(tuple(b.subset(slice(0, int(t))) for b, t in zip(self.grains.blocks, take)))
+            self._prefix = (m, G, [c[:t] for c, t in zip(self._load_coef, take)],
+                            [r[:t] for r, t in zip(self._rows, take)], [th[:t] for th, t in zip(self._theta_red, take)])
+        return self._prefix[1:]
 
     def _chunk(self, z: int) -> int:
         return max(256, self.chunk_contacts // (z * self.k_active))
@@ -270,9 +302,10 @@ class ZFullSolver(FullSolver):
         cfg, k, dens = self.config, self.k_active, state.density
         if self._rows is None:  # the grid is fixed by config and symmetry; angles never change
             self._rows = [dens.theta_index(th) for th in self._theta_red]
+        G, coefs, rows, thetas = self._active()
         lam = np.asarray(state.lam, float)
         tilted = self.control == "tilt" and np.any(lam != 0)
-        n_all, off = self.grains.n, self.grains.offsets
+        n_all, off = G.n, G.offsets
         # the per-candidate arrays of all grains, each block writing its rows (no concatenation)
         logw, w_x, w_y, u_all = (np.empty((n_all, k)) for _ in range(4))
         Y, U, FF = [], [], []
@@ -280,13 +313,13 @@ class ZFullSolver(FullSolver):
         # draws u from one law: its tabulation and counter streams (kernels.z_fused_candidates, both
         # paths); under a tilt each candidate has its own rate: Gamma draws of the generator, chunk by chunk
         fused = self.fused and not tilted
-        keys = rng.integers(0, 2 ** 63, size=(len(self.grains.blocks), 2)) if fused else None  # (u, x) per z
-        for b, cone in enumerate(self.grains.blocks):
+        keys = rng.integers(0, 2 ** 63, size=(len(G.blocks), 2)) if fused else None  # (u, x) per z
+        for b, cone in enumerate(G.blocks):
             z, n_b, o = cone.z, cone.n, off[b]
             gs = slice(o, o + n_b)
             if fused:
                 y_b, u_b, logw[gs], w_x[gs], w_y[gs], F_b, props = kernels.z_fused_candidates(
-                    cone, self.u_table(state, z), keys[b], k, self._load_coef[b], self._rows[b], dens,
+                    cone, self.u_table(state, z), keys[b], k, coefs[b], rows[b], dens,
                     self.upsilon_power, self.u_power(z), self._chunk(z))
             else:
                 y_b, u_b, lq_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
@@ -297,7 +330,7 @@ class ZFullSolver(FullSolver):
                     props += p
                     tilt = None
                     if tilted:  # the tilt rate lambda . w / u, w / u linear in y
-                        c = self._load_coef[b][sl]
+                        c = coefs[b][sl]
                         lx = np.repeat(c[:, None, 0, 0], k, axis=1)
                         ly = np.repeat(c[:, None, 1, 0], k, axis=1)
                         for j in range(cone.dim):
@@ -307,7 +340,7 @@ class ZFullSolver(FullSolver):
                     y_b[sl] = y
                     u_b[sl], lq_b[sl] = self.propose_u(state, z, tilt, y.shape[:2], rng)
                 logw[gs], w_x[gs], w_y[gs], F_b = kernels.z_log_weights(
-                    cone, y_b, u_b, lq_b, self._load_coef[b], self._rows[b], dens, self.upsilon_power,
+                    cone, y_b, u_b, lq_b, coefs[b], rows[b], dens, self.upsilon_power,
                     self.u_power(z), self._chunk(z))
             self.slice_acceptance[z] = n_b * k / max(props, 1)
             u_all[gs] = u_b
@@ -328,12 +361,12 @@ class ZFullSolver(FullSolver):
                     tilt_reached=float(self.tilt_reached))
         if weights.jackknifed:
             diag["negative_weight_fraction"] = weights.negative_fraction
-        for b, cone in enumerate(self.grains.blocks):  # per z: a starved z is not hidden by the others
+        for b, cone in enumerate(G.blocks):  # per z: a starved z is not hidden by the others
             diag[f"ess_z{cone.z}"] = float(ess[off[b]:off[b + 1]].mean())
             diag[f"slice_acceptance_z{cone.z}"] = float(self.slice_acceptance[cone.z])
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
-        n = self.grains.n
+        n = G.n
         # sums over (n, k) arrays by einsum, without temporaries: at 250 000 grains each fresh (n, k)
         # array is 64 MB of page faults, which cost more than the arithmetic
         sum_wt = float(np.einsum("ij,ij->", W, w_x) + np.einsum("ij,ij->", W, w_y))
@@ -344,9 +377,9 @@ class ZFullSolver(FullSolver):
             growth = sum_wt / (n * float(self.target.sum()))
             diag["growth"] = growth
             u_all /= growth
-        off = self.grains.offsets
+        off = G.offsets
         blocks = []
-        for b, cone in enumerate(self.grains.blocks):
+        for b, cone in enumerate(G.blocks):
             sl = slice(off[b], off[b + 1])
             blocks.append(ZBlock(cone, Y[b], u_all[sl], W[sl], ess[sl]))
         sample = ZSample(tuple(blocks))
@@ -355,11 +388,11 @@ class ZFullSolver(FullSolver):
         # pass 2: bin the weighted contacts of every candidate on the density grid, by grid row and
         # grain parity (the parity split is the driver's residual histogram: no second pass over forces)
         sum_wu = float(np.einsum("ij,ij->", W, u_all))
-        mean_F = sum_wu / float(self.grains.n_contacts)  # every grain's weights sum to 1
+        mean_F = sum_wu / float(G.n_contacts)  # every grain's weights sum to 1
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         # a strided share of every chunk for the bandwidth (the binner's own cap would keep only
         # the first blocks, the lowest z)
-        stride = max(1, int(np.ceil(self.grains.n_contacts * k / ContactBinner.spread_cap)))
+        stride = max(1, int(np.ceil(G.n_contacts * k / ContactBinner.spread_cap)))
         binner.spread_cap = 1 << 62
         n_x = cfg.grid.n_x
         inv_x = 1.0 / (mean_F * binner.x_edges[1])
@@ -368,7 +401,7 @@ class ZFullSolver(FullSolver):
         one_d = self.symmetry.level == "isotropic"
         for b, blk in enumerate(blocks):
             cone, ch = blk.cones, self._chunk(blk.z)
-            group = np.zeros((blk.n, blk.z), np.intp) if one_d else 2 * self._rows[b]
+            group = np.zeros((blk.n, blk.z), np.intp) if one_d else 2 * rows[b]
             ws, w2s = kernels.z_bin(counts, cone, Y[b], U[b], blk.weight, FF[b], group, growth, inv_x, n_x, ch)
             w_sum += ws
             w2_sum += w2s
@@ -385,7 +418,7 @@ class ZFullSolver(FullSolver):
                 Fs = np.maximum(xs, 0.0) * U[b][gi, cj]
                 if growth != 1.0:
                     Fs /= growth
-                th = None if one_d else self._theta_red[b][gi, cb]
+                th = None if one_d else thetas[b][gi, cb]
                 binner.add_spread(Fs, blk.weight[gi, cj], th)
         if not np.isfinite(w_sum) or not np.all(np.isfinite(counts)):
             raise FloatingPointError("non-finite force or weight passed to the density estimate")

@@ -287,3 +287,22 @@ def test_empirical_fabric_of_isotropic_grains_gives_the_isotropic_solution(mix_s
     finally:
         FABRIC_KINDS.unregister("test-bank")
         FABRIC_KINDS.unregister("test-bank-z4")
+
+
+def test_burn_in_on_a_share_of_every_z_reaches_the_same_fixed_point():
+    """The default burn-in steps the first grains of every z in proportion (4096 of 10 000 here), then all
+    of them; the history says so, the final stage has every grain of every z (not only the four-contact
+    ones), and the law is the one without the stage within 3 noise floors."""
+    scene = Scene(fabric=ISO86, coordination=MIX)
+    cfg = SolverConfig(method="full-z", n_grains=10_000, k=16, max_iter=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        staged = solve(scene, cfg, seed=SEED)
+        plain = solve(scene, cfg.replace(burn_in_grains=1.0), seed=SEED)
+    g = np.asarray(staged.result.history["grains"])
+    assert g[0] == 4096 and g[-1] == 10_000 and np.all(np.asarray(plain.result.history["grains"]) == 10_000)
+    assert staged.sample.n % 10_000 == 0 and {b.z: b.n for b in staged.sample.blocks} == \
+        {z: n * staged.sample.n // 10_000 for z, n in staged.solver.grains.counts.items()}
+    (pa, fa), (pb, fb) = floor_of(staged.sample), floor_of(plain.sample)
+    assert staged.converged and plain.converged
+    assert l1_distance(pa, pb, E) < 3 * same_law_scale(fa, fb)
