@@ -168,7 +168,7 @@ def run_all(grains: int, seed: int, only=None, out: Path = OUT, log=print) -> di
         log(f"[mix_packings] {spec['label']} at {grains} grains, seed {seed}; load {os.getloadavg()[0]:.1f}",
             flush=True)
         r = run_solve(spec, grains, seed, log)
-        r["load_before"] = os.getloadavg()[0]
+        r["load_after"] = os.getloadavg()[0]  # the 1-minute load average as the solve finished
         done["solves"].append(r)
         out.write_text(json.dumps(done))
         log(f"[mix_packings] {spec['label']}: {r.get('refused') or (str(r['iterations']) + ' iterations, ' + format(r['seconds'], '.0f') + ' s, converged ' + str(r['converged']))}",
