@@ -6,6 +6,7 @@ with the mix, the symmetry reduction, and the cost.
     python -m studies.coordination_mix --report data/coordination_mix.json     # the tables, data/coordination_mix.md
     python -m studies.coordination_mix --figure data/coordination_mix.json     # data/figures_coordination_mix/
     python -m studies.coordination_mix --timing --grains 250000 --out data/coordination_mix_timing_250k.json
+    python -m studies.coordination_mix --cpu-ab --grains 50000 --out data/coordination_mix_cpu_ab_50k.json
     python -m studies.coordination_mix --empirical data/packings/p1e-3.nc --grains 20000 --seeds 0 1 \
         --out data/coordination_mix_empirical.json                              # the theory against packings
 
@@ -288,6 +289,46 @@ def timing(grains: int, steps: int = 3, seed: int = 0) -> dict:
             "ratio mix/z4": med["mix-0.86 full-z"] / med["z4-pi/3 full"]}
 
 
+def cpu_ab(grains: int, steps: int = 3, seed: int = 0) -> dict:
+    """CPU and wall seconds per map step of `full-z` on the mix (mix-0.86) on its compiled path and on its
+    numpy path, and of `full` at four contacts (z4-pi/3, compiled), interleaved in one process after two
+    warm-up steps each (the compiled switch, ``_kernels.ENABLED``, set before each step)."""
+    import os
+
+    from edwards_full import _kernels
+    from edwards_full.solver import solver_class
+
+    rng = np.random.default_rng(seed)
+    rows = {"full-z mix compiled": ("mix-0.86 full-z", True), "full-z mix numpy": ("mix-0.86 full-z", False),
+            "full z4 compiled": ("z4-pi/3 full", True)}
+    before = _kernels.ENABLED
+    solvers, states = {}, {}
+    try:
+        for name, (row, enabled) in rows.items():
+            method, exclusion, coord, _ = ROWS[row]
+            scene = Scene(fabric=Fabric(kind="isotropic", exclusion=exclusion), coordination=coord)
+            _kernels.ENABLED = enabled
+            solvers[name] = solver_class(method).build(scene, SolverConfig(method=method, n_grains=grains), rng)
+            st = solvers[name].initial_state("exponential", rng)
+            for _ in range(2):
+                st, _, _ = solvers[name].step(st, rng)
+            states[name] = st
+        times = {name: [] for name in rows}
+        for _ in range(steps):
+            for name, (_, enabled) in rows.items():
+                _kernels.ENABLED = enabled
+                t0, c0 = time.perf_counter(), time.process_time()
+                states[name], _, _ = solvers[name].step(states[name], rng)
+                times[name].append((time.perf_counter() - t0, time.process_time() - c0))
+    finally:
+        _kernels.ENABLED = before
+    med = {name: {"wall": float(np.median([w for w, _ in v])), "cpu": float(np.median([c for _, c in v]))}
+           for name, v in times.items()}
+    return {"grains": grains, "steps": steps, "load": list(os.getloadavg()), "seconds": times, "median": med,
+            "cpu ratio mix/z4": med["full-z mix compiled"]["cpu"] / med["full z4 compiled"]["cpu"],
+            "cpu ratio numpy/compiled": med["full-z mix numpy"]["cpu"] / med["full-z mix compiled"]["cpu"]}
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--grains", type=int, default=50_000)
@@ -300,7 +341,14 @@ def main(argv=None) -> None:
                     "it (empirical_rows at --grains, --seeds), written to --out")
     ap.add_argument("--timing", action="store_true", help="seconds per step, full (z = 4) and full-z (the mix), "
                     "interleaved, at --grains; written to --out")
+    ap.add_argument("--cpu-ab", action="store_true", help="CPU and wall seconds per step: full-z compiled, full-z "
+                    "numpy, full at z = 4, interleaved, at --grains; written to --out")
     args = ap.parse_args(argv)
+    if args.cpu_ab:
+        res = cpu_ab(args.grains)
+        Path(args.out).write_text(json.dumps(res, indent=1))
+        print(res["median"], res["cpu ratio mix/z4"], res["load"])
+        return
     if args.report:
         print(report(json.loads(Path(args.report).read_text())["runs"]))
         return
