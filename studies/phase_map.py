@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import sys
 import time
@@ -42,8 +43,8 @@ MAX_ITER = 40
 WARM = dict(ratios=[1.0, 1.2, 1.4], epsilons=[0.36])
 #: points of the seed-spread part (ratio, epsilon)
 SEED_POINTS = [(1.0, 0.0), (1.4, 0.9)]
-#: the throughput part: two points of the map, both methods (4 points; the machine was shared)
-THROUGHPUT = dict(ratios=[1.0], epsilons=[0.0])
+#: the throughput part: four points of the map, both methods (8 points: 4 a worker on 2 workers)
+THROUGHPUT = dict(ratios=[1.0, 1.2], epsilons=[0.0, 0.36])
 
 
 def spec(grains: int, ratios=RATIOS, epsilons=EPSILONS, methods=METHODS, seed: int = 0, **more) -> dict:
@@ -196,7 +197,8 @@ def report(got: dict) -> str:
     if tp:
         a, b = tp["in_process"], tp["workers_2"]
         out += ["## Throughput (one run each, on a 2-core machine shared with other jobs: the ratio only)", "",
-                f"`{tp['command']}`: {a['points']} points (ratio 1, ε 0, both methods): in process "
+                f"`{tp['command']}`: {a['points']} points ({json.dumps(tp.get('spec', dict(ratios=[1], epsilons=[0])))}, "
+                "both methods): in process "
                 f"{a['points_per_minute']:.2f} points/min ({a['seconds']:.0f} s), 2 workers "
                 f"{b['points_per_minute']:.2f} points/min ({b['seconds']:.0f} s): ratio "
                 f"{tp['ratio_workers_to_in_process']:.2f}.  Peak memory: in process {a['peak_memory_MiB_max']:.0f} "
@@ -204,8 +206,10 @@ def report(got: dict) -> str:
                 f"Numbers identical: {tp['identical_numbers']}.  CPU seconds (every thread of the processes that "
                 f"ran the points): in process {a.get('cpu_seconds', float('nan')):.1f}, workers "
                 f"{b.get('cpu_seconds', float('nan')):.1f} (each fresh worker imports the package and loads the "
-                "compiled kernels on its first point).  The machine ran 20-30 other processes (load average "
-                "about 26): the wall times measure the share each process got, not the executors.", ""]
+                "compiled kernels on its first point).  Load average (1 min) before and after: in process "
+                f"{', '.join(f'{x:.1f}' for x in a.get('load_average', []))}, 2 workers "
+                f"{', '.join(f'{x:.1f}' for x in b.get('load_average', []))}: other jobs shared the two cores, "
+                "so the wall times measure the share each process got, not the executors alone.", ""]
     return "\n".join(out)
 
 
@@ -338,8 +342,9 @@ def main(argv=None) -> int:
         res = {}
         for label, w in (("in_process", None), ("workers_2", 2)):
             shutil.rmtree(work / f"tp_{label}.points", ignore_errors=True)
+            load0 = os.getloadavg()[0]
             ds, secs = _run(sd, work, f"tp_{label}", workers=w, progress=not a.quiet)
-            res[label] = {"seconds": secs, "points": int(ds.attrs["n_points"]),
+            res[label] = {"seconds": secs, "load_average": [load0, os.getloadavg()[0]], "points": int(ds.attrs["n_points"]),
                           "points_per_minute": 60.0 * int(ds.attrs["n_points"]) / secs,
                           "peak_memory_MiB_max": float(ds.peak_memory.values.max()),
                           "peak_memory_MiB_median": float(np.median(ds.peak_memory.values)),
@@ -352,6 +357,7 @@ def main(argv=None) -> int:
         res["ratio_workers_to_in_process"] = res["workers_2"]["points_per_minute"] / res["in_process"]["points_per_minute"]
         res["identical_numbers"] = bool(same)
         res["command"] = f"python -m studies.phase_map throughput --grains {a.grains}"
+        res["spec"] = THROUGHPUT
         _update(out, "throughput", res)
     sys.stderr.write(f"[phase_map] {a.part} done; {out}\n")
     return 0
