@@ -205,8 +205,9 @@ def report(got: dict) -> str:
                 f"MiB, per worker {b['peak_memory_MiB_max']:.0f} MiB (largest; median {b['peak_memory_MiB_median']:.0f}). "
                 f"Numbers identical: {tp['identical_numbers']}.  CPU seconds (every thread of the processes that "
                 f"ran the points): in process {a.get('cpu_seconds', float('nan')):.1f}, workers "
-                f"{b.get('cpu_seconds', float('nan')):.1f} (each fresh worker imports the package and loads the "
-                "compiled kernels on its first point).  Load average (1 min) before and after: in process "
+                f"{b.get('cpu_seconds', float('nan')):.1f} (the same points and iterations cost more CPU on two "
+                "workers at once: two solves of a 1.6 GB working set share the two cores' caches and memory "
+                "bandwidth).  Load average (1 min) before and after: in process "
                 f"{', '.join(f'{x:.1f}' for x in a.get('load_average', []))}, 2 workers "
                 f"{', '.join(f'{x:.1f}' for x in b.get('load_average', []))}: other jobs shared the two cores, "
                 "so the wall times measure the share each process got, not the executors alone.", ""]
