@@ -232,13 +232,13 @@ class SolverConfig:
         times less, but the last stage must then walk from burn_in_k's fixed point (its 1/k bias)
         to k's: measured slower than the burn-in on fewer grains at ``k`` (data/benchmark.md, issue 16).
     burn_in_grains : float
-        Full solver: fraction of the grains the burn-in runs on (1: all; default 1/8).  Below 1 the
-        burn-in's first stage steps only the first ``burn_in_grains * n_grains`` grains (at
-        least 4096, and none below 8192 grains; a random subset, the grains being independent
-        draws) until its residual
-        nears its own, higher noise floor, then all of them; as for ``burn_in_k``, only
-        iterations on all grains at ``k`` count towards convergence and pooling, so the fixed
-        point is the same.
+        Full solver and MSTE (exact protocol): fraction of the grains the burn-in runs on
+        (1: all; default 1/8).  Below 1 the burn-in's first stage steps only the first
+        ``burn_in_grains * n_grains`` grains (at least 4096, and no stage below 8192 grains;
+        a random subset, the grains being independent draws) until its residuals pass the
+        convergence bound against its own, higher noise floor, then all of them; as for
+        ``burn_in_k``, only iterations on all grains at ``k`` count towards convergence and
+        pooling, so the fixed point is the same (measured: data/benchmark.md, issue 16).
     start : {"exponential", "uniform", "half-normal"}
         Start law of the forces (a previous solution may be passed instead).
     max_iter, min_iter : int

@@ -179,7 +179,7 @@ class FixedPointDriver:
         # noise floor, then all grains at config.k for good; only iterations of that last stage count
         # towards convergence and pooling
         coarse_k = int(self.solver.coarse_candidates)
-        n_all = int(getattr(getattr(self.solver, "statics", None), "n", 0))
+        n_all = int(cfg.n_grains)
         coarse_n = int(getattr(self.solver, "coarse_grains", n_all))
         hist.setdefault("grains", [float(n_all)] * len(hist["residual"]))
         # a burn-in on fewer grains (at the burn-in's k) takes the place of the one on all grains

@@ -45,7 +45,8 @@ from .fixedpoint import residual_grid
 from .population import GrainSample
 from .proposals import proposal_for
 from .scene import Scene, Symmetry
-from .solver import RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, stress_control
+from .solver import (MIN_BURN_IN_GRAINS, RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, burn_in_grains,
+                     stress_control)
 from .start import draw_start_forces
 from .statics import GrainStatics
 from .stress import solve_tilt
@@ -53,10 +54,6 @@ from .weights import Weights, normalise_log_weights, tilt_log_weights
 
 __all__ = ["FullSolver", "FullState", "ProposalTailWarning", "WeightDegeneracyWarning", "OversmoothingWarning",
            "KBiasWarning", "PILOT_GRAINS", "PILOT_SEED"]
-
-#: fewest grains of a burn-in stage on a fraction of them (``SolverConfig.burn_in_grains``): below it
-#: the noise floor (about 0.13 / sqrt(grains / 1000) in L1 at k = 32) says nothing of the law
-MIN_BURN_IN_GRAINS = 4096
 
 #: grains of the pilot application that fits a stored law's ``mixture`` proposal (:meth:`FullSolver.prepare_law`)
 PILOT_GRAINS = 32_768
@@ -274,11 +271,8 @@ class FullSolver(Solver):
     def coarse_grains(self) -> int:
         """Grains of the burn-in's first stage: ``burn_in_grains`` of them, the first ones (a random subset:
         the grains are independent draws); all where there is none (or a subclass steps otherwise)."""
-        n, f = self.statics.n, self.config.burn_in_grains
-        m = max(MIN_BURN_IN_GRAINS, int(round(f * n)))
-        if not 0 < f < 1 or type(self).step is not FullSolver.step or 2 * m > n:  # none worth a stage
-            return n
-        return m
+        n = self.statics.n
+        return n if type(self).step is not FullSolver.step else burn_in_grains(n, self.config.burn_in_grains)
 
     def set_grains(self, n: int) -> None:
         self.n_active = int(n)

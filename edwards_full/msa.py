@@ -29,7 +29,8 @@ from .density import DensityEstimate, estimate_density
 from .fabric import angle_density, sample_fabric
 from .population import GrainSample
 from .scene import Scene
-from .solver import RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, make_statics, stress_control
+from .solver import (RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, burn_in_grains, make_statics,
+                     stress_control)
 from .start import draw_start_forces
 from .statics import GrainStatics
 from .stress import solve_tilt
@@ -104,6 +105,8 @@ class MSASolver(Solver):
                  rng: np.random.Generator | None = None) -> None:
         self.check(scene, config)
         self.scene, self.config, self.statics = scene, config, statics
+        #: grains of the next step: all, or the first ones during a burn-in on fewer (the driver)
+        self.n_active = config.n_grains
         self.symmetry = scene.symmetry()
         self.shared_contact = config.method == "msa-2"
         self.control = stress_control(config, self.symmetry)
@@ -179,7 +182,7 @@ class MSASolver(Solver):
 
         ``estimate`` is accepted for the contract: the next population costs no random numbers."""
         cfg = self.config
-        n = cfg.n_grains
+        n = self.n_active  # all grains, or the first ones in a burn-in on fewer (the driver)
         m = cfg.pool_factor * n
         w_x, w_y, s_pool, tsum = self.attempted_loads(state, m, rng)
         order = kernels.sort_order(s_pool, -1.0, 1.0)  # s = (w_x - w_y) / (w_x + w_y) lies in [-1, 1]
@@ -193,8 +196,8 @@ class MSASolver(Solver):
             statics, j, q_log = self._paper_grains(state, s_pool, rng)
             diag["starved_fraction"] = 0.0
         else:
-            statics = self.statics
-            lo, hi = self._interval_bounds(s_pool)
+            statics = self.statics if n == self.statics.n else self._prefix(n)
+            lo, hi = self._interval_bounds(s_pool, n)
             starved = hi <= lo
             diag["starved_fraction"] = float(starved.mean())
             # an interval narrower than the pool's spacing: take the nearest attempted load
@@ -221,26 +224,44 @@ class MSASolver(Solver):
             new = MSAState.from_contacts(F, theta, lam, q_log)
         else:  # the grains keep their angles: |cos|, |sin| once per solve (|F c| = |F| |c|: the same numbers)
             F = np.abs(statics.forces(s[:, None], t[:, None])[:, 0, :])
-            ac, as_ = self._abs_trig()
+            ac, as_ = (a[:n] for a in self._abs_trig())
             new = MSAState((F * ac).ravel(), (F * as_).ravel(), lam, q_log)
         diag.update(lambda_x=float(lam[0]), lambda_y=float(lam[1]), ess=1.0, ess_global=1.0,
                     tilt_reached=float(self.tilt_reached))
         return new, sample, diag
 
-    def _interval_bounds(self, s_pool: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """searchsorted(s_pool, s_lo, 'left') and (s_pool, s_hi, 'right') of the grains, shape (n,).
+    def _interval_bounds(self, s_pool: np.ndarray, n: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """searchsorted(s_pool, s_lo, 'left') and (s_pool, s_hi, 'right') of the first ``n`` grains (default
+        all), shape (n,).
 
         The queries go in ascending order (the grains' orders, fixed for the solve): a sorted
         search stays in cache, 10 times faster than 250 000 random binary searches in 10^6.
         """
-        st = self.statics
-        if getattr(self, "_bound_orders", None) is None:
-            self._bound_orders = (np.argsort(st.s_lo), np.argsort(st.s_hi))
-        o_lo, o_hi = self._bound_orders
+        n = self.statics.n if n is None else n
+        st = self.statics if n == self.statics.n else self._prefix(n)
+        orders = getattr(self, "_bound_orders", None)
+        if orders is None or orders[0] != n:
+            self._bound_orders = orders = (n, np.argsort(st.s_lo), np.argsort(st.s_hi))
+        _, o_lo, o_hi = orders
         lo, hi = np.empty(st.n, dtype=np.intp), np.empty(st.n, dtype=np.intp)
         lo[o_lo] = np.searchsorted(s_pool, st.s_lo[o_lo], side="left")
         hi[o_hi] = np.searchsorted(s_pool, st.s_hi[o_hi], side="right")
         return lo, hi
+
+    # -- a burn-in on the first grains (the driver's stage; exact protocol only) -------------------
+    @property
+    def coarse_grains(self) -> int:
+        n = self.config.n_grains
+        return n if self.paper else burn_in_grains(n, self.config.burn_in_grains)
+
+    def set_grains(self, n: int) -> None:
+        self.n_active = int(n)
+
+    def _prefix(self, n: int) -> GrainStatics:
+        """The first ``n`` grains (views; kept for the stage)."""
+        if getattr(self, "_prefix_statics", None) is None or self._prefix_statics.n != n:
+            self._prefix_statics = self.statics.subset(slice(0, n))
+        return self._prefix_statics
 
     def _abs_trig(self) -> tuple[np.ndarray, np.ndarray]:
         """|cos theta|, |sin theta| of the grains' contacts, shape (n, 4) (exact protocol: fixed)."""

@@ -128,6 +128,18 @@ class SolutionLaw:
 
 
 # -- the contract ----------------------------------------------------------------------------------
+#: fewest grains of a burn-in stage on a fraction of them (``SolverConfig.burn_in_grains``): below it
+#: the noise floor (about 0.13 / sqrt(grains / 1000) in L1 at k = 32) says nothing of the law
+MIN_BURN_IN_GRAINS = 4096
+
+
+def burn_in_grains(n: int, fraction: float) -> int:
+    """Grains of a burn-in on ``fraction`` of ``n``: at least :data:`MIN_BURN_IN_GRAINS`, and ``n`` (no
+    stage) where that would be more than half of them."""
+    m = max(MIN_BURN_IN_GRAINS, int(round(fraction * n)))
+    return n if not 0 < fraction < 1 or 2 * m > n else m
+
+
 class Solver(ABC):
     """One iteration of a transport recursion, and what the rest of the package may ask of it.
 
@@ -259,8 +271,8 @@ class Solver(ABC):
 
     @property
     def coarse_grains(self) -> int:
-        """Grains stepped during the burn-in's first stage; all of :attr:`statics` where there is none."""
-        return self.statics.n
+        """Grains stepped during the burn-in's first stage; all (``config.n_grains``) where there is none."""
+        return self.config.n_grains
 
     def set_grains(self, n: int) -> None:
         """Step only the first ``n`` grains (set by the driver during a burn-in; ignored by default)."""

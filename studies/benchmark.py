@@ -91,8 +91,10 @@ def main(argv=None) -> int:
     target = rows[0]["final_residual"]
     h = bench.histories[("full", True, (("k", args.k),))]
     r, rl, wall, cand = (np.asarray(h[k], float) for k in ("residual", "residual_lag", "wall_time", "candidates"))
-    # only iterations at the full k count: a coarse burn-in iteration's residual says nothing of k's bias
-    hit = np.nonzero((r <= target) & (rl <= 1.5 * target) & (cand == args.k))[0]
+    grains = np.asarray(h.get("grains", [args.grains] * r.size), float)
+    # only iterations of the last stage count (all grains at the full k): a burn-in iteration's residual
+    # says nothing of k's bias, and one on fewer grains compares laws of another noise
+    hit = np.nonzero((r <= target) & (rl <= 1.5 * target) & (cand == args.k) & (grains == args.grains))[0]
     t_eq = float(wall[hit[0]]) if hit.size else float("nan")
     summary = {"full_over_msa1_time_ratio_to_own_convergence": ratio,
                "full_over_msa1_cpu_ratio_total": rows[2]["cpu_seconds_total_with_pooling"]

@@ -3,7 +3,7 @@
     python -m studies.speed_ab --grains 250000 --seeds 7,8 --variants default,grains16,grains16+pool
 
 For every seed, every variant is solved in turn (A/B interleaved, so a shared machine's load falls on
-all alike), the paper's scene, full solver.  Reported per solve: seconds to convergence, seconds
+all alike), the paper's scene, the full solver (``--method``: or the MSTE).  Reported per solve: seconds to convergence, seconds
 with the pooled iterations (the call of ``solve``), CPU seconds, iterations (and those of the
 burn-in, on fewer grains or candidates), the final residual and noise floor; per seed the L1 of each
 variant's P_f to the default's at the same seed (the same grains: what the algorithm moved) beside
@@ -40,15 +40,15 @@ VARIANTS = {
 }
 
 
-def one(variant: str, n: int, seed: int, k: int) -> dict:
+def one(variant: str, n: int, seed: int, k: int, method: str = "full") -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
-    sol = solve(Scene(), SolverConfig(method="full", n_grains=n, k=k, **VARIANTS[variant]), seed=seed)
+    sol = solve(Scene(), SolverConfig(method=method, n_grains=n, k=k, **VARIANTS[variant]), seed=seed)
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     h = sol.result.history
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     g, c = np.asarray(h["grains"]), np.asarray(h["candidates"])
     coarse = (g < n) | (c < k)
-    return {"variant": variant, "config": VARIANTS[variant], "seed": seed, "n_grains": n,
+    return {"method": method, "variant": variant, "config": VARIANTS[variant], "seed": seed, "n_grains": n,
             "converged": bool(sol.converged), "iterations": int(it + 1), "burn_in_iterations": int(coarse.sum()),
             "iterations_run": len(h["wall_time"]), "seconds_to_convergence": float(h["wall_time"][it]),
             "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
@@ -62,6 +62,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", default="7,8")
     ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--variants", default="old,default")
+    ap.add_argument("--method", default="full", help="full, msa-1 or msa-2")
     ap.add_argument("--baseline", default="data/fixed_point_baseline.json")
     ap.add_argument("--jsonl", default=None, help="append the rows to this file")
     args = ap.parse_args(argv)
@@ -77,7 +78,7 @@ def main(argv=None) -> int:
     for seed in (int(s) for s in args.seeds.split(",")):
         first = None
         for v in variants:
-            r = one(v, args.grains, seed, args.k)
+            r = one(v, args.grains, seed, args.k, args.method)
             rec = r.pop("_record")
             r["load_average"] = os.getloadavg()[0]
             if first is None:
@@ -85,7 +86,7 @@ def main(argv=None) -> int:
             r[f"L1_to_{first[0]}_same_seed"] = l1_distance(np.asarray(rec["P_f"]), np.asarray(first[1]["P_f"]))
             r[f"{first[0]}_noise_floor"] = first[2]
             if base is not None:
-                c = fixed_point.compare(rec, base, "full")
+                c = fixed_point.compare(rec, base, args.method)
                 r["vs_baseline"] = {key: c[key] for key in ("L1_to_baseline_mean", "baseline_L1_seed_to_mean",
                                                            "P_f0", "z_P_f0", "tail_decay", "z_tail_decay",
                                                            "lambda_x", "z_lambda_x")}
@@ -94,7 +95,7 @@ def main(argv=None) -> int:
             line = json.dumps({k: v2 for k, v2 in r.items() if k != "_rec"})
             print(line, flush=True)
             lines.append(line)
-    summary = {"summary": {}}
+    summary = {"summary": {}, "method": args.method}
     for v in variants:
         mine = [r for r in rows if r["variant"] == v]
         s = {key: float(np.mean([r[key] for r in mine])) for key in
@@ -106,7 +107,7 @@ def main(argv=None) -> int:
         s["ratio_cpu_to_first"] = float(np.mean([a["cpu_seconds_total_with_pooling"]
                                                  / b["cpu_seconds_total_with_pooling"] for a, b in zip(mine, ref)]))
         if base is not None:
-            c = fixed_point.compare([r["_rec"] for r in mine], base, "full")
+            c = fixed_point.compare([r["_rec"] for r in mine], base, args.method)
             s["vs_baseline_seeds_pooled"] = {key: c[key] for key in ("L1_to_baseline_mean", "z_P_f0",
                                                                      "z_tail_decay", "z_lambda_x")}
         summary["summary"][v] = s

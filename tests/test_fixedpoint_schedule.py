@@ -76,6 +76,23 @@ def test_pool_streak_pools_the_streak_and_keeps_the_fixed_point(plain):
     assert l1_distance(pf_histogram(sol.sample), pf_histogram(plain.sample)) < 4 * _floor(plain)
 
 
+def test_msa_burn_in_on_fewer_grains_keeps_the_fixed_point():
+    """The MSTE's burn-in on the first 1/4 of the grains (its population of contacts shrinks to theirs
+    and grows back): the same stages as the full solver's, and msa-1's P_f within 4 floors of the run
+    on all grains throughout (same seed, same grains)."""
+    cfg = dict(method="msa-1", n_grains=N)
+    sol = solve(Scene(), SolverConfig(**cfg, burn_in_grains=0.25), seed=5)
+    ref = solve(Scene(), SolverConfig(**cfg, burn_in_grains=1.0), seed=5)
+    assert sol.converged and ref.converged
+    g = np.asarray(sol.result.history["grains"])
+    first = int(np.argmax(g == N))
+    assert g[0] == N // 4 and first > 0 and np.all(g[first:] == N)
+    assert sol.result.converged_at - first >= SolverConfig().lag
+    assert sol.sample.n == N * SolverConfig().n_avg
+    assert np.all(np.asarray(ref.result.history["grains"]) == N)
+    assert l1_distance(pf_histogram(sol.sample), pf_histogram(ref.sample)) < 4 * _floor(ref)
+
+
 def test_burn_in_grains_is_refused_outside_0_1():
     from edwards_full.config import ConfigError
 
