@@ -8,6 +8,8 @@ independent solutions' P_f is about 1.4 floors, so 4 leaves room for the pooled 
 """
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
@@ -99,3 +101,45 @@ def test_burn_in_grains_is_refused_outside_0_1():
     for bad in (0.0, 1.5, -0.1, True):
         with pytest.raises(ConfigError, match="burn_in_grains"):
             SolverConfig(burn_in_grains=bad)
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_a_step_on_the_first_grains_is_a_step_of_those_grains(compiled, monkeypatch):
+    """FullSolver.set_grains(m): one step on the first m of n grains is the step of a solver built on
+    those m grains alone (same law, same stream key: the candidates' counter streams are indexed by
+    grain), on the compiled and the numpy path; and the two paths agree on it to rounding, as for
+    all grains (tests/test_kernels.py).  A view that read the wrong rows (the grid rows, widths or
+    trig of other grains) would differ at O(1)."""
+    from edwards_full import _kernels
+    from edwards_full.fabric import sample_fabric
+    from edwards_full.full import FullSolver
+    from edwards_full.statics import solve_grains
+
+    n, m = 6000, 2500
+    monkeypatch.setattr(_kernels, "ENABLED", False)  # the same statics for both (see test_kernels)
+    st = solve_grains(sample_fabric(Scene().fabric, n, np.random.default_rng(3)))
+    cfg = SolverConfig(method="full", n_grains=n, k=8)
+    out = {}
+    for enabled in ((True, False) if compiled else (False,)):
+        if enabled and importlib.util.find_spec("numba") is None:
+            pytest.skip("numba not installed")
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        rng = np.random.default_rng(4)
+        whole = FullSolver(Scene(), cfg, st)
+        state = whole.initial_state("exponential", rng)
+        state, _, _ = whole.step(state, rng)  # a fitted mixture: the fused pass from here on
+        whole.set_grains(m)
+        part = FullSolver(Scene(), cfg.replace(n_grains=m), st.subset(slice(0, m)))
+        a = whole.step(state, np.random.default_rng(9))
+        b = part.step(state, np.random.default_rng(9))
+        assert a[1].n == m
+        for attr in ("s", "t", "weight"):
+            np.testing.assert_allclose(getattr(a[1], attr), getattr(b[1], attr), rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(a[0].density.log_cond, b[0].density.log_cond, rtol=1e-12, atol=1e-12)
+        whole.set_grains(n)  # and back to all of them
+        assert whole.step(state, np.random.default_rng(9))[1].n == n
+        out[enabled] = a
+    if compiled:
+        np.testing.assert_allclose(out[True][1].t, out[False][1].t, rtol=1e-12)
+        np.testing.assert_allclose(out[True][0].density.log_cond, out[False][0].density.log_cond,
+                                   rtol=1e-12, atol=1e-12)
