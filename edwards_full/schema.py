@@ -504,6 +504,7 @@ SWEEP: tuple[Group, ...] = (
         Name("symmetry_model", (_AX,), "the symmetry level of the point's model of P(F | theta)"),
         Name("point_index", (_AX,), "flat index of the point (C order over the axes): its file, its seed"),
         Name("point_seed", (_AX,), "the point's seed: SeedSequence(sweep_seed).spawn(n)[point_index], 63 bits",
+             note="with seeds = replica: the child of the point's replica; with seeds = value: the seed field's value",
              required=True),
         Name("start", (_AX,), "the start used: cold, or warm from point N (the predecessor along the first axis)",
              required=True),

@@ -31,7 +31,16 @@ cold.  The start used is recorded per point (``start``, ``start_index``).
 
 The combined Dataset (:func:`combine`) has the sweep axes as dimensions (a list: one ``point``
 dimension).  Everything in it is a function of the specification, except the measured
-:data:`TIMING_VARIABLES`.
+:data:`TIMING_VARIABLES` (and the measured requested outputs: the file's ``timing_variables``).
+
+A specification may also name ``outputs`` (:data:`edwards_full.sweep.outputs.OUTPUTS`: values computed
+from each point's Solution where it is solved, e.g. ``P_f_pooled``, the pooled grains' histogram),
+``"seeds": "value"`` (the seed axis' value is the solve's root seed) and ``"refused": "keep"`` (a point
+the scene, the settings or the method refuse is a failed point with its ``error``, not a refused sweep).
+
+Modules: :mod:`.spec` (the specification, its points and seeds), :mod:`.point` (one point's solve and
+file), :mod:`.outputs` (requested outputs), :mod:`.collect` (point files -> one Dataset), :mod:`.run`
+(executors, resume, warm starts, progress), :mod:`.plot` (``--figures``).
 """
 from __future__ import annotations
 

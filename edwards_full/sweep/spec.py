@@ -73,6 +73,13 @@ class SweepSpec:
     grid : bool
         Product grid (True) or explicit list.
     description : str
+    seeds : {"index", "replica", "value"}
+        How points are seeded (:meth:`seed_of`).
+    outputs : tuple of str
+        Requested outputs (:data:`edwards_full.sweep.outputs.OUTPUTS`).
+    refused : {"error", "keep"}
+        What a point the scene, the settings or the method refuse does: refuse the sweep, or be kept
+        as a failed point; ``refused_points`` holds the kept ones as (index, error class, message).
     """
 
     scene: dict
