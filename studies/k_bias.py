@@ -73,8 +73,14 @@ def run(ks: list[int], n: int, seeds: list[int], weights: str = "jackknife", str
     and summarise it."""
     if len(seeds) < 2:
         raise ValueError("need at least two seeds for the seed-to-seed spread")
-    args = args or argparse.Namespace(out="k_bias.nc", work=None, workers=None, resume=False, quiet=True)
-    return summarise(sweeping.run(sweep_spec(ks, n, seeds, weights, stratify), "k_bias", args))
+    spec = sweep_spec(ks, n, seeds, weights, stratify)
+    if args is not None:
+        return summarise(sweeping.run(spec, "k_bias", args))
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="k_bias_") as tmp:  # no --work asked for: the point files go
+        return summarise(sweeping.run(spec, "k_bias", argparse.Namespace(  # when the Dataset is made
+            out=tmp, work=tmp, workers=None, resume=False, quiet=True)))
 
 
 #: every name of the file: (long_name, units[, comment]) (studies.conventions)
