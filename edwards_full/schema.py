@@ -312,6 +312,8 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
              note="under a flat rescale"),
         Name("extrapolation", ("iteration",), "extrapolation", note="Aitken jump factor (0: a plain iteration)"),
         Name("candidates", ("iteration",), "candidates", note="candidate loads per grain (config.k for the MSTE)"),
+        Name("grains", ("iteration",), "grains",
+             note="grains stepped: all, but the first burn_in_grains of them in a burn-in on fewer"),
         Name("tilt_reached", ("iteration",), "tilt reached", note="1 where the multipliers met the target"),
         Name("ess_min", ("iteration",), "ess min", note="full solver: smallest per-grain ESS fraction"),
         Name("tail_log_weight_slope", ("iteration",), "tail log weight slope",
@@ -321,6 +323,12 @@ SOLUTION: tuple[Group, ...] = _with_bounds((
              note="full solver, jackknife weights: fraction below 0"),
         Name("starved_fraction", ("iteration",), "starved fraction",
              note="MSTE: grains whose stable interval held no attempted load"),
+        *(Name(f"ess_z{z}", ("iteration",), f"mean per-grain effective sample size fraction of the {z}-contact "
+               "grains' weights", note=f"full-z: plain (not jackknifed) weights of the grains with z = {z}, "
+               "where the mix has them") for z in range(3, 7)),
+        *(Name(f"slice_acceptance_z{z}", ("iteration",), f"slice acceptance of the {z}-contact grains",
+               note=f"full-z, z = {z}: points accepted over box points drawn by the slice sampler's rejection "
+               "(1 for z = 3, 4)") for z in range(3, 7)),
     )),
     Group("Global attributes", "", attrs=(
         Attr("Conventions", "CF-1.8"),
@@ -595,12 +603,12 @@ CONTACTS: tuple[Group, ...] = (
         Name("packing_seconds", ("packing",), "seconds to make the packing" + _PER_PACKING, "s"),
     ), attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full contact forces"),
-        Attr("source", "edwards_full VERSION"), Attr("edwards_full_contacts", "1", required=True),
+        *_PROVENANCE, Attr("edwards_full_contacts", "1", required=True),
         Attr("n_contacts", "contacts in the file"), Attr("n_packings", "packings in the file"),
         Attr("engine", "the engine and its version (e.g. LAMMPS 20250722)"),
         Attr("protocol", "how the packings were made, in words"),
         Attr("n_grains_per_packing, pressure_target, stress_ratio, diameter_ratio, spring_constant, minimiser, "
-             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance, history",
+             "seed, n_redrawn, redrawn_seeds, force_tolerance, pressure_tolerance",
              "the protocol's parameters (packings)"),
         Attr("partial", "1 while `packings` runs (the file is rewritten after every packing kept), 0 when done"),
     )),
@@ -656,13 +664,12 @@ COMPARISON: tuple[Group, ...] = (
              note="only where every angle is known"),
     ), attrs=(
         Attr("Conventions", "CF-1.8"), Attr("title", "edwards_full comparison of measured forces (SUBSET)"),
-        Attr("source", "edwards_full VERSION"), Attr("subset", "all, z4 or z4-pairs", required=True),
+        *_PROVENANCE, Attr("subset", "all, z4 or z4-pairs", required=True),
         Attr("n_contacts, n_packings", "contacts and packings of the subset"),
         Attr("bootstrap, n_boot, seed, interval", "the bootstrap: units (packings or contacts), replicas, seed"),
         Attr("data_sources, solution_sources, solution_scenes", "where the data and the solutions came from"),
         Attr("tail_windows", "the windows of the tail fit"), Attr("normalisation", "f = F/<F>, in words"),
         Attr("epsilon_data, phi_data", "the data's angle law fitted to 1 + epsilon cos 2(theta - phi) (moments)"),
-        Attr("history", "the command line"),
     )),
 )
 

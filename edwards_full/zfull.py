@@ -26,8 +26,13 @@ Proposal.  In the exponential tail of P every ray's target decays like exp(-κ u
 and z are (Σ_β x_β = 1), and at u -> 0 it grows like u^{z-3}.  q_z is a Gamma law fitted to the
 last iteration's weighted u of the z-grains, mixed (15 %) with Gamma(max(z - 2, 1),
 tail_safety κ / 2): its tail is heavier than the target's and its shape matches u^{z-3} at 0,
-so the weights stay bounded at both ends (for z = 4 the full solver's ``mixture`` in u).  Under
-a tilt both rates follow each candidate's tilt rate λ·w/u, as in the ``mixture`` proposal.
+so the weights stay bounded at both ends (for z = 4 the full solver's ``mixture`` in u).  Without
+a tilt (isotropic stress, or a flat rescale) every z-grain has the same q_z: u is drawn from its
+tabulation (``proposals.tabulate_mixture``, the full solver's fused step: equal-probability
+segments and an exponential tail of the heavy component's rate, whose density the weights use
+exactly) and, with x, from per-candidate counter streams (:func:`edwards_full.kernels.z_fused_candidates`:
+the compiled kernel and its numpy twin draw the same numbers).  Under a tilt both rates follow each
+candidate's tilt rate λ·w/u, as in the ``mixture`` proposal, drawn by the generator (:meth:`propose_u`).
 
 For z = 4 the candidates are drawn in (u, τ) on the segment instead of (s, t): the same law, other
 random numbers, so a ``{"4": 1}`` scene solved by ``full-z`` agrees with ``full`` within the noise
@@ -42,13 +47,14 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import special
 
+from . import kernels
 from .config import SolverConfig
-from .density import ContactBinner, DensityEstimate, estimate_density
-from .errors import ConfigError, KBiasWarning
-from .full import PILOT_SEED, FullSolver, FullState, _mix, _model_symmetry, _tail_slope
+from .density import ContactBinner
+from .errors import ConfigError
+from .full import PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
 from .population import GrainSample
 from .scene import Scene
-from .solver import Rule, StoredLaw, stress_control
+from .solver import Rule, StoredLaw
 from .start import draw_start_forces
 from .weights import Weights
 from .zgrains import ZBlock, ZGrains, ZSample, _load_coefficients
@@ -145,19 +151,9 @@ class ZFullSolver(FullSolver):
 
     def __init__(self, scene: Scene, config: SolverConfig, statics: ZGrains,
                  rng: np.random.Generator | None = None) -> None:
-        self.check(scene, config)
-        if config.k < 8:
-            warnings.warn(KBiasWarning(f"k = {config.k} candidates per grain: the self-normalised weights' ratio "
-                                       "bias moves the fixed point; use k >= 16"), stacklevel=3)
-        self.scene, self.config, self.grains = scene, config, statics
-        self.statics = statics.four_contact_statics()
-        self.k_active = config.k
-        self.symmetry = sym = _model_symmetry(scene, config)
-        self.control = stress_control(config, sym)
-        self.tilt_reached = True
-        self._warned_tail = self._warned_bw = self._warned_ess = False
-        self.hybrid = self.control == "tilt" and sym.level not in ("isotropic", "quarter-mirror")
-        self.target = np.array([scene.stress.w_x, scene.stress.w_y])
+        self._setup(scene, config, statics.four_contact_statics())  # FullSolver's: checks, symmetry, control
+        self.grains = statics
+        sym = self.symmetry
         self._theta_red = [sym.reduce(b.theta) for b in statics.blocks]  # per block (n_z, z)
         self._load_coef = [_load_coefficients(b) for b in statics.blocks]  # w/u = c0 + y . c, (n_z, 2, 1 + d)
         self._rows: list[np.ndarray] | None = None
@@ -243,6 +239,27 @@ class ZFullSolver(FullSolver):
                             np.log(DEFENSIVE) + _log_gamma_pdf(u, a2, b2))
         return u, logq
 
+    def u_power(self, z: int) -> float:
+        """The exponent of u in the cone's measure u^{z-3} du dsigma(x) (module docstring)."""
+        return float(z - 3)
+
+    def u_params(self, state: ZFullState, z: int) -> tuple[float, float, float, float, float]:
+        """(a1, b1, a2, b2, eps) of q_z without a tilt: (1 - eps) Gamma(a1, b1) + eps Gamma(a2, b2), the
+        defensive Gamma(a2, b2) alone before the z-grains' first moments (:meth:`propose_u`)."""
+        kappa = state.density.tail_slope / state.density.scale
+        a2, b2 = float(max(z - 2, 1)), self.config.tail_safety * 0.5 * kappa
+        m, v = state.u_moments.get(z, (np.nan, np.nan))
+        if not (np.isfinite(m) and np.isfinite(v) and v > 0):
+            return a2, b2, a2, b2, 0.5
+        a1 = m * m / v
+        return a1, a1 / m, a2, b2, DEFENSIVE
+
+    def u_table(self, state: ZFullState, z: int) -> tuple:
+        """The tabulation of :meth:`u_params` the fused draws take u from (``proposals.tabulate_mixture``)."""
+        from .proposals import tabulate_mixture
+
+        return tabulate_mixture(*self.u_params(state, z))
+
     # -- one iteration ------------------------------------------------------------------------------
     def step(self, state: ZFullState, rng: np.random.Generator, *, estimate: bool = True,
              solve_lambda: bool = True) -> tuple[ZFullState, ZSample, dict]:
@@ -252,39 +269,42 @@ class ZFullSolver(FullSolver):
             self._rows = [dens.theta_index(th) for th in self._theta_red]
         lam = np.asarray(state.lam, float)
         tilted = self.control == "tilt" and np.any(lam != 0)
-        Y, U, LW, WX, WY, FF = [], [], [], [], [], []
-        # pass 1: candidates and their log weights, block by block and chunk by chunk
+        n_all, off = self.grains.n, self.grains.offsets
+        # the per-candidate arrays of all grains, each block writing its rows (no concatenation)
+        logw, w_x, w_y, u_all = (np.empty((n_all, k)) for _ in range(4))
+        Y, U, FF = [], [], []
+        # pass 1: candidates and their log weights, block by block.  Without a tilt every grain of a z
+        # draws u from one law: its tabulation and counter streams (kernels.z_fused_candidates, both
+        # paths); under a tilt each candidate has its own rate: Gamma draws of the generator, chunk by chunk
+        key = None if tilted else int(rng.integers(0, 2 ** 63))
         for b, cone in enumerate(self.grains.blocks):
-            z, n_b = cone.z, cone.n
-            y_b, u_b, lw_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
-            lx_b, ly_b = np.empty((n_b, k)), np.empty((n_b, k))
-            F_b = np.empty((n_b, k, z))  # the forces, kept for pass 2 (n k <z> doubles)
-            props = 0
-            for c0 in range(0, n_b, self._chunk(z)):
-                sl = slice(c0, min(c0 + self._chunk(z), n_b))
-                y, p = cone.sample_coords(k, rng, sl)
-                props += p
-                x = cone.coords_to_x(y, sl)
-                c = self._load_coef[b][sl]
-                lx = np.repeat(c[:, None, 0, 0], k, axis=1)  # w_x / u, (m, k): linear in y
-                ly = np.repeat(c[:, None, 1, 0], k, axis=1)
-                for j in range(cone.dim):
-                    lx += y[..., j] * c[:, None, 0, 1 + j]
-                    ly += y[..., j] * c[:, None, 1, 1 + j]
-                tilt = (lam[0] * lx + lam[1] * ly) if tilted else None
-                u, logq = self.propose_u(state, z, tilt, x.shape[:2], rng)
-                x *= u[..., None]  # now F
-                F_b[sl] = x
-                logp = dens.log_pdf_rows(x, self._rows[b][sl][:, None, :])
-                lw = self.upsilon_power * logp.sum(axis=-1)
-                if z != 3:
-                    lw += (z - 3) * np.log(u)
-                lw -= logq
-                y_b[sl], u_b[sl], lw_b[sl] = y, u, lw
-                lx_b[sl], ly_b[sl] = lx * u, ly * u
+            z, n_b, o = cone.z, cone.n, off[b]
+            gs = slice(o, o + n_b)
+            if not tilted:
+                y_b, u_b, logw[gs], w_x[gs], w_y[gs], F_b, props = kernels.z_fused_candidates(
+                    cone, self.u_table(state, z), key + b, k, self._load_coef[b], self._rows[b], dens,
+                    self.upsilon_power, self.u_power(z), self._chunk(z))
+            else:
+                y_b, u_b, lq_b = np.empty((n_b, k, cone.dim)), np.empty((n_b, k)), np.empty((n_b, k))
+                props = 0
+                for c0 in range(0, n_b, self._chunk(z)):
+                    sl = slice(c0, min(c0 + self._chunk(z), n_b))
+                    y, p = cone.sample_coords(k, rng, sl)
+                    props += p
+                    c = self._load_coef[b][sl]  # the tilt rate lambda . w / u, w / u linear in y
+                    lx = np.repeat(c[:, None, 0, 0], k, axis=1)
+                    ly = np.repeat(c[:, None, 1, 0], k, axis=1)
+                    for j in range(cone.dim):
+                        lx += y[..., j] * c[:, None, 0, 1 + j]
+                        ly += y[..., j] * c[:, None, 1, 1 + j]
+                    y_b[sl] = y
+                    u_b[sl], lq_b[sl] = self.propose_u(state, z, lam[0] * lx + lam[1] * ly, y.shape[:2], rng)
+                logw[gs], w_x[gs], w_y[gs], F_b = kernels.z_log_weights(
+                    cone, y_b, u_b, lq_b, self._load_coef[b], self._rows[b], dens, self.upsilon_power,
+                    self.u_power(z), self._chunk(z))
             self.slice_acceptance[z] = n_b * k / max(props, 1)
-            Y.append(y_b), U.append(u_b), LW.append(lw_b), WX.append(lx_b), WY.append(ly_b), FF.append(F_b)
-        logw, w_x, w_y, u_all = (np.concatenate(a) for a in (LW, WX, WY, U))
+            u_all[gs] = u_b
+            Y.append(y_b), FF.append(F_b), U.append(u_b)  # F_b: the numpy path's forces, kept for pass 2
         if not np.all(np.isfinite(logw)):
             raise FloatingPointError(f"{np.sum(~np.isfinite(logw))} non-finite log weights")
         if self.control == "tilt":
@@ -301,6 +321,9 @@ class ZFullSolver(FullSolver):
                     tilt_reached=float(self.tilt_reached))
         if weights.jackknifed:
             diag["negative_weight_fraction"] = weights.negative_fraction
+        for b, cone in enumerate(self.grains.blocks):  # per z: a starved z is not hidden by the others
+            diag[f"ess_z{cone.z}"] = float(ess[off[b]:off[b + 1]].mean())
+            diag[f"slice_acceptance_z{cone.z}"] = float(self.slice_acceptance[cone.z])
         self._last_bandwidth = dens.bandwidth[0]
         self._check_weights(diag)
         n = self.grains.n
@@ -334,26 +357,26 @@ class ZFullSolver(FullSolver):
         w_sum = w2_sum = 0.0
         one_d = self.symmetry.level == "isotropic"
         for b, blk in enumerate(blocks):
-            F_b = FF[b]
-            if growth != 1.0:
-                F_b /= growth
-            for c0 in range(0, blk.n, self._chunk(blk.z)):
-                sl = slice(c0, min(c0 + self._chunk(blk.z), blk.n))
-                F = F_b[sl]
-                wf = np.broadcast_to(blk.weight[sl, :, None], F.shape).ravel()
-                Ff = F.ravel()
-                ix = np.minimum(Ff * inv_x, n_x).astype(np.intp)
-                group = (np.arange(sl.start, sl.stop) % 2)[:, None, None]  # grain parity
-                th = None
-                if not one_d:
-                    group = group + 2 * self._rows[b][sl][:, None, :]
-                    th = np.broadcast_to(self._theta_red[b][sl][:, None, :], F.shape).ravel()[::stride]
-                ix += np.broadcast_to(group * (n_x + 1), F.shape).ravel()
-                counts += np.bincount(ix, weights=wf, minlength=counts.size)
-                w_sum += float(wf.sum())
-                w2_sum += float(np.einsum("i,i->", wf, wf))  # no BLAS call: its threads spin (full.py)
-                binner.add_spread(Ff[::stride], wf[::stride], th)
+            cone, ch = blk.cones, self._chunk(blk.z)
+            group = np.zeros((blk.n, blk.z), np.intp) if one_d else 2 * self._rows[b]
+            ws, w2s = kernels.z_bin(counts, cone, Y[b], U[b], blk.weight, FF[b], group, growth, inv_x, n_x, ch)
+            w_sum += ws
+            w2_sum += w2s
             FF[b] = None
+            for c0 in range(0, blk.n, ch):  # a strided share of each chunk's contacts for the bandwidth
+                sl = slice(c0, min(c0 + ch, blk.n))
+                idx = np.arange(0, (sl.stop - sl.start) * k * blk.z, stride)
+                gi, rest = np.divmod(idx, k * blk.z)
+                cj, cb = np.divmod(rest, blk.z)
+                gi += sl.start
+                xs = cone.origin[gi, cb]
+                for a in range(cone.dim):
+                    xs = xs + Y[b][gi, cj, a] * cone.basis[gi, a, cb]
+                Fs = np.maximum(xs, 0.0) * U[b][gi, cj]
+                if growth != 1.0:
+                    Fs /= growth
+                th = None if one_d else self._theta_red[b][gi, cb]
+                binner.add_spread(Fs, blk.weight[gi, cj], th)
         if not np.isfinite(w_sum) or not np.all(np.isfinite(counts)):
             raise FloatingPointError("non-finite force or weight passed to the density estimate")
         counts = counts.reshape(binner.n_th, 2, n_x + 1)
