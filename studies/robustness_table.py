@@ -374,6 +374,26 @@ try:
     import edwards_full.plots, edwards_full.api, edwards_full.sampling  # noqa: F401
 except ImportError:
     pass
+# what the children would otherwise import lazily, each again (measured: 4.8 s of a 1000-grain solve's
+# 8.3 s under load): the solvers' modules, scipy.stats (the density's kernel), and the modules xarray
+# probes when it writes a file (dask, pint, netCDF4); a tiny file written and read once here loads them
+for _m in ("edwards_full.full", "edwards_full.msa", "edwards_full.dataset", "edwards_full.cone",
+           "edwards_full.stress", "edwards_full.start", "edwards_full.proposals", "edwards_full.resources",
+           "edwards_full.zfabric", "edwards_full.io", "scipy.stats", "netCDF4", "dask.array",
+           "distributed", "pint"):
+    try:
+        __import__(_m)
+    except ImportError:
+        pass
+try:
+    import numpy as _np
+    _probe = os.path.join(os.getcwd(), "zygote-probe.nc")
+    xarray.Dataset({"v": ("i", _np.arange(3.0))}).to_netcdf(_probe)
+    with xarray.open_dataset(_probe) as _ds:
+        _ds.load()
+    os.remove(_probe)
+except Exception:
+    pass
 out = sys.stdout
 out.write("ready\n"); out.flush()
 
@@ -617,11 +637,15 @@ def run_case(case: Case, runner: Runner, fixtures: dict[str, Path], root: Path) 
 
 
 def run_all(tree, mode: str = "fork", cases: Sequence[Case] = CASES, root: Path | None = None,
-            isolated_cache: bool | None = None, quiet: bool = False, cache_dir: str | None = None) -> list[dict]:
-    """Every case against ``tree``: one row each (:func:`run_case`)."""
+            isolated_cache: bool | None = None, quiet: bool = False, cache_dir: str | None = None,
+            runner: Runner | None = None) -> list[dict]:
+    """Every case against ``tree``: one row each (:func:`run_case`).  A ``runner`` given is used (and left
+    open: its zygote serves the caller's other runs); else one is made for these cases and closed."""
     root = Path(root or tempfile.mkdtemp(prefix="robustness-"))
     os.chmod(root, 0o777)
-    runner = Runner(tree, mode, isolated_cache=isolated_cache, cache_dir=cache_dir)
+    own = runner is None
+    if own:
+        runner = Runner(tree, mode, isolated_cache=isolated_cache, cache_dir=cache_dir)
     try:
         fixtures = make_fixtures(root / "fixtures", runner)
         rows = []
@@ -632,7 +656,8 @@ def run_all(tree, mode: str = "fork", cases: Sequence[Case] = CASES, root: Path 
                 print(f"{row['outcome']:>16s}  {case.name}: {row['detail']}", file=sys.stderr, flush=True)
         return rows
     finally:
-        runner.close()
+        if own:
+            runner.close()
 
 
 GOOD = ("handled", "ok")

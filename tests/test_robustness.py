@@ -38,9 +38,17 @@ WALL_CLOCK_ATTRS = tuple(dict.fromkeys(PER_RUN + ("wall_time", "executed_on")))
 
 
 @pytest.fixture(scope="module")
-def rows(tmp_path_factory):
+def runner():
+    """One zygote for the module: the cases and the interrupt tests fork from it."""
+    r = Runner(ROOT, "fork")
+    yield r
+    r.close()
+
+
+@pytest.fixture(scope="module")
+def rows(tmp_path_factory, runner):
     """One row per case (the fixtures are made by the CLI itself first: a solution, a checkpoint)."""
-    got = run_all(ROOT, "fork", CASES, root=tmp_path_factory.mktemp("robustness"), quiet=True)
+    got = run_all(ROOT, "fork", CASES, root=tmp_path_factory.mktemp("robustness"), quiet=True, runner=runner)
     return {r["case"]: r for r in got}
 
 
@@ -55,12 +63,6 @@ def test_every_case_is_distinct():
 
 
 # -- interrupts: a child of the zygote, signalled mid-run ------------------------------------------
-@pytest.fixture(scope="module")
-def runner():
-    r = Runner(ROOT, "fork")
-    yield r
-    r.close()
-
 
 def _sha(p: Path) -> str:
     return hashlib.sha256(p.read_bytes()).hexdigest()

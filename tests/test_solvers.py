@@ -229,15 +229,21 @@ def test_tilt_reaches_an_anisotropic_stress():
     """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5 (flagged by ForceTailWarning);
     the full solver at 1.1 and 1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta
     (its untilted ratio is 1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
-    the load that must shrink carries a multiplier (an antisymmetric one has no fixed point)."""
+    the load that must shrink carries a multiplier (an antisymmetric one has no fixed point).
+
+    Sizes: the full solver's tilt is solved on the final population, so its ratio is met to rounding at any
+    size; the two mild ratios run at k = 8 (ESS 0.82 and 0.79 measured, against 0.78 and 0.74 at k = 32 and
+    twice the grains).  The strong one keeps k = 32 and 10 000 grains (ESS 0.33): with fewer candidates its
+    multiplier nears the clip (about 30 at k = 8 or 16, against 13 at k = 32; k = 8 missed 1.5 by 2 %)."""
     aniso = Fabric(kind="anisotropic", epsilon=0.9, quartered=False)
-    cases = (("msa-1", 1.5, Fabric(), 10_000, 0.5), ("full", 1.1, Fabric(), 10_000, 0.5),
-             ("full", 1 / 1.1, Fabric(), 5_000, 0.5), ("full", 1.5, aniso, 10_000, 0.25))
-    for method, ratio, fabric, n, ess_min in cases:
+    cases = (("msa-1", 1.5, Fabric(), 5_000, 0.5, None), ("full", 1.1, Fabric(), 5_000, 0.5, 8),
+             ("full", 1 / 1.1, Fabric(), 2_500, 0.5, 8), ("full", 1.5, aniso, 10_000, 0.25, 32))
+    for method, ratio, fabric, n, ess_min, k in cases:
         scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
+        kw = {} if k is None else dict(k=k)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40), seed=4)
+            sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40, **kw), seed=4)
         tail = [w for w in caught if issubclass(w.category, ForceTailWarning)]
         # the MSTE meets 1.5 on the paper's fabric through a runaway x-axis force tail (its multipliers
         # are indefinite): flagged; the full solver's semidefinite tilt keeps a healthy tail
