@@ -53,14 +53,18 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=2)
     ap.add_argument("--out", default="data/proposal_invariance.json")
     ap.add_argument("--markdown", default=None)
+    ap.add_argument("--k", type=int, default=None, help="candidates per grain (default: the solver's)")
     args = ap.parse_args(argv)
     if args.seeds < 2:
         ap.error("--seeds must be at least 2 (the seed-to-seed spread is the yardstick)")
+    if args.k is not None and args.k < 2:
+        ap.error("--k must be >= 2")
     seeds = list(range(1, args.seeds + 1))
+    k = {} if args.k is None else {"k": args.k}
     rows, laws = [], {}
     for name, kw in PROPOSALS.items():
         for seed in seeds:
-            row, f, pf = run(args.grains, seed, **kw)
+            row, f, pf = run(args.grains, seed, **kw, **k)
             laws[name, seed] = pf
             rows.append({"name": name, **row})
             print(json.dumps(rows[-1]), flush=True)
@@ -68,7 +72,7 @@ def main(argv=None) -> int:
     for r in rows:
         r["L1_to_default_same_seed"] = l1(f, laws[r["name"], r["seed"]], laws[ref, r["seed"]])
     spread = [l1(f, laws[ref, a], laws[ref, b]) for i, a in enumerate(seeds) for b in seeds[i + 1:]]
-    light, _, _ = run(args.grains, seeds[0], proposal="light-tail")
+    light, _, _ = run(args.grains, seeds[0], proposal="light-tail", **k)
     light["name"] = "light-tail"
     print(json.dumps(light), flush=True)
     out = {"grains": args.grains, "rows": rows, "seed_to_seed_L1_default": spread, "light_tail": light}

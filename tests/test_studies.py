@@ -69,7 +69,8 @@ def test_proposal_invariance_study_flags_the_light_tail(tmp_path):
     from studies import proposal_invariance
 
     out = tmp_path / "pi.json"
-    assert proposal_invariance.main(["--grains", "2000", "--seeds", "2", "--out", str(out)]) == 0
+    # k = 8 (the default's 32 is for accuracy; the bookkeeping and the light tail's detection need none)
+    assert proposal_invariance.main(["--grains", "2000", "--seeds", "2", "--k", "8", "--out", str(out)]) == 0
     got = json.loads(out.read_text())
     assert {r["name"] for r in got["rows"]} == set(proposal_invariance.PROPOSALS)
     assert all(r["L1_to_default_same_seed"] == 0 for r in got["rows"] if r["name"].endswith("(default)"))

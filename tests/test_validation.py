@@ -122,7 +122,8 @@ def test_summary_quantiles_and_pdfs_are_consistent(draws_s0):
 
 def test_quick_study_runs_end_to_end(tmp_path):
     out, figs = tmp_path / "v.nc", tmp_path / "figs"
-    assert v.main(["--quick", "--out", str(out), "--figures", str(figs), "--seed", "2"]) == 0
+    # 3000-grain solves (quick's 10 000 are for its numbers): nothing below depends on the solutions' noise
+    assert v.main(["--quick", "--grains", "3000", "--out", str(out), "--figures", str(figs), "--seed", "2"]) == 0
     with xr.open_dataset(out) as ds:
         ds.load()
     assert list(ds.solution.values) == ["msa-1", "full"]
