@@ -11,9 +11,15 @@ import warnings
 
 import pytest
 
-from edwards_full import Scene, SolverConfig, solve
+from edwards_full import Fabric, Scene, SolverConfig, Stress, solve
 
 SMALL_FULL = dict(scene=Scene(), config=SolverConfig(method="full", n_grains=3000, k=8, max_iter=20), seed=1)
+#: the full solver tilted to <w_x>/<w_y> = 1.5 on the fabric 1 + 0.9 cos 2 theta (test_solvers' tilt test,
+#: test_sampling's fresh grains): 10 000 grains, the default k = 32, seed 4
+TILTED_RATIO = 1.5
+TILTED_FULL = dict(scene=Scene(fabric=Fabric(kind="anisotropic", epsilon=0.9, quartered=False),
+                               stress=Stress(TILTED_RATIO / (1 + TILTED_RATIO), 1 / (1 + TILTED_RATIO))),
+                   config=SolverConfig(method="full", n_grains=10_000, max_iter=40), seed=4)
 SMALL_MSA = dict(scene=Scene(), config=SolverConfig(method="msa-1", n_grains=3000, max_iter=20), seed=1)
 
 
@@ -21,6 +27,15 @@ def _solve(spec):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # a small population warns (noise floor); that is not under test
         return solve(spec["scene"], spec["config"], spec["seed"])
+
+
+@pytest.fixture(scope="session")
+def tilted_full():
+    """``(solution, warnings)`` of :data:`TILTED_FULL`: every warning of the solve, recorded."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        sol = solve(TILTED_FULL["scene"], TILTED_FULL["config"], TILTED_FULL["seed"])
+    return sol, list(caught)
 
 
 @pytest.fixture(scope="session")

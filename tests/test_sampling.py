@@ -71,21 +71,22 @@ def test_repeatable_and_independent_of_the_order_chunks_are_computed(solution, r
     assert not np.array_equal(other.pst_weight.values, reference.pst_weight.values)
 
 
-def test_fresh_grains_keep_the_solution_lambda_and_its_stress():
+def test_fresh_grains_keep_the_solution_lambda_and_its_stress(tilted_full):
     """Grains drawn from an anisotropic solution use its own multipliers (no further iteration), and
-    they carry its stress: <w_x>/<w_y> = 1.5 on the fabric 1 + 0.9 cos 2 theta.  Re-solving lambda
-    per chunk would give back the target exactly and a lambda other than the law's."""
-    scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.9, quartered=False), stress=Stress(0.6, 0.4))
+    they carry its stress: <w_x>/<w_y> = 1.5 on the fabric 1 + 0.9 cos 2 theta (conftest.TILTED_FULL,
+    10 000 grains).  Re-solving lambda per chunk would give back the target exactly and a lambda other
+    than the law's."""
+    sol, _ = tilted_full
+    assert sol.scene.stress.w_x / sol.scene.stress.w_y == pytest.approx(1.5)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=30), seed=2)
         law = law_from_dataset(sol.dataset)
         g, diag = draw_chunk(law, 20_000, np.random.default_rng(chunk_seed(5, 0)))
     assert law.lam[0] == 0 and law.lam[1] > 0
     assert (diag["lambda_x"], diag["lambda_y"]) == tuple(law.lam)
     ratio = g.load_ratio()
     # per-chunk SD of the ratio 0.0022 at 10^5 grains (data/anisotropic_stress.json), 0.005 at
-    # 2 x 10^4; lambda from 3000 grains adds about 0.013 (the same SD scaled to 3000): 0.05 > 3.5 SD
+    # 2 x 10^4; lambda from 10 000 grains adds about 0.007 (the same SD scaled to 10^4): 0.05 > 5 SD
     assert abs(ratio / 1.5 - 1) < 0.05
     assert ratio != pytest.approx(1.5, abs=1e-9)  # out of sample: not forced
     with warnings.catch_warnings(record=True) as caught:

@@ -225,7 +225,7 @@ def test_a_registered_method_is_solved_written_and_read(tmp_path):
         SolverConfig(method="full-copy")
 
 
-def test_tilt_reaches_an_anisotropic_stress():
+def test_tilt_reaches_an_anisotropic_stress(tilted_full):
     """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5 (flagged by ForceTailWarning);
     the full solver at 1.1 and 1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta
     (its untilted ratio is 1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
@@ -235,15 +235,21 @@ def test_tilt_reaches_an_anisotropic_stress():
     size; the two mild ratios run at k = 8 (ESS 0.82 and 0.79 measured, against 0.78 and 0.74 at k = 32 and
     twice the grains).  The strong one keeps k = 32 and 10 000 grains (ESS 0.33): with fewer candidates its
     multiplier nears the clip (about 30 at k = 8 or 16, against 13 at k = 32; k = 8 missed 1.5 by 2 %)."""
-    aniso = Fabric(kind="anisotropic", epsilon=0.9, quartered=False)
+    from .conftest import TILTED_FULL
+
     cases = (("msa-1", 1.5, Fabric(), 5_000, 0.5, None), ("full", 1.1, Fabric(), 5_000, 0.5, 8),
-             ("full", 1 / 1.1, Fabric(), 2_500, 0.5, 8), ("full", 1.5, aniso, 10_000, 0.25, 32))
+             ("full", 1 / 1.1, Fabric(), 2_500, 0.5, 8), ("full", 1.5, "conftest", 10_000, 0.25, 32))
     for method, ratio, fabric, n, ess_min, k in cases:
-        scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
-        kw = {} if k is None else dict(k=k)
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40, **kw), seed=4)
+        if fabric == "conftest":  # the same solve, shared with test_sampling (conftest.TILTED_FULL)
+            sol, caught = tilted_full
+            assert sol.config.n_grains == n and sol.config.k == k and sol.scene == TILTED_FULL["scene"]
+            assert sol.scene.stress.w_x / sol.scene.stress.w_y == pytest.approx(ratio)
+        else:
+            scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
+            kw = {} if k is None else dict(k=k)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40, **kw), seed=4)
         tail = [w for w in caught if issubclass(w.category, ForceTailWarning)]
         # the MSTE meets 1.5 on the paper's fabric through a runaway x-axis force tail (its multipliers
         # are indefinite): flagged; the full solver's semidefinite tilt keeps a healthy tail
@@ -437,8 +443,9 @@ def test_acceleration_keeps_the_fixed_point():
     """Same seed, accelerate on and off (20 000 grains): the converged P_f agree within
     4 x the noise floor (as the fixed-point test above: the floor is the L1 noise of one
     iteration's P_f; the pooled laws are less noisy), and the accelerated run jumps at
-    least once and needs no more iterations."""
-    base = dict(method="full", n_grains=20_000, max_iter=40)
+    least once and needs no more iterations.  At k = 8 (the module's full solution's): measured
+    a jump of 3.3, 13 against 19 iterations, L1 0.69 floors."""
+    base = dict(method="full", n_grains=20_000, max_iter=40, k=8)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = solve(Scene(), SolverConfig(**base, accelerate=True), seed=5)
