@@ -130,10 +130,12 @@ def test_fast_and_exact_paths_agree():
     adds a smoothing of variance (bin)^2/12, with bins of 1/40 of the mean in
     F and pi/256 in theta against bandwidths about 4x wider, a relative
     difference of order (1/4)^2/12 * (curvature) < 2 % RMS where the density
-    exceeds 5 % of its peak.
+    exceeds 5 % of its peak.  2000 contacts (scikit-learn's exact sums cost O(n x 20 480 grid
+    points): 6 s against 11 s at 4000): the bandwidths grow by 11 % (n^(-1/6)), the binning's share
+    shrinks; measured RMS 0.56 % (0.57 % at 4000), 1-D maximum 0.83 % (0.85 %).
     """
     rng = np.random.default_rng(SEED)
-    th = rng.uniform(0, np.pi / 4, 4000)
+    th = rng.uniform(0, np.pi / 4, 2000)
     F = rng.gamma(2.0, 0.5, th.size)
     w = rng.uniform(0.5, 1.5, th.size)
     grid = GridSpec(x_max=8.0, n_x=320, n_theta=64, boundary="reflect")  # sklearn reflects

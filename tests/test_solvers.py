@@ -275,7 +275,8 @@ def test_full_solver_breakdown_under_strong_stress_anisotropy_is_flagged():
     scene = Scene(stress=Stress(0.6, 0.4))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sol = solve(scene, SolverConfig(method="full", n_grains=10_000, max_iter=30), seed=4)
+        # k = 8: the same breakdown (measured: not converged, degeneracy and stress warnings, at k = 8 and 32)
+        sol = solve(scene, SolverConfig(method="full", n_grains=10_000, max_iter=30, k=8), seed=4)
     kinds = {type(w.message) for w in caught}
     assert WeightDegeneracyWarning in kinds
     assert not sol.converged or sol.result.history["ess"][-1] < 0.3
@@ -343,7 +344,7 @@ def test_unreachable_stress_anisotropy_is_flagged():
 
     scene = Scene(stress=Stress(0.75, 0.25))
     with pytest.warns(StressTargetWarning, match="miss the scene's stress"):
-        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=20), seed=1)
+        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=20, k=8), seed=1)  # as at k = 32
     assert not sol.converged and sol.dataset.attrs["converged"] == 0
     assert sol.result.status == "stress-target-missed"
 
@@ -354,7 +355,8 @@ def test_anisotropic_fabric_keeps_isotropic_stress():
 
     scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.6))
     for method in ("msa-1", "full"):
-        sol = solve(scene, SolverConfig(method=method, n_grains=5000, max_iter=40), seed=1)
+        k = {"k": 8} if method == "full" else {}  # the ratio is the tilt's target, met at any k (1 - 1e-14 at 8)
+        sol = solve(scene, SolverConfig(method=method, n_grains=5000, max_iter=40, **k), seed=1)
         s = sol.sample
         assert sol.solver.control == "tilt"
         assert s.load_ratio() == pytest.approx(1.0, rel=0.01)
