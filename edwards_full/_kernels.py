@@ -74,9 +74,52 @@ def concurrent_calls_safe() -> bool:
     return layer != "workqueue"
 
 
+_CACHE_WARNED = False
+
+
+def _cache_warning(why: str) -> None:
+    global _CACHE_WARNED
+    if not _CACHE_WARNED:  # once a process: every kernel meets the same disk
+        _CACHE_WARNED = True
+        import warnings
+
+        warnings.warn(f"numba's kernel cache is off ({why}): the kernels are compiled in memory each run "
+                      "(tens of seconds); set NUMBA_CACHE_DIR to a writable directory to keep them",
+                      RuntimeWarning, stacklevel=3)
+
+
+def _cached(**options):
+    """``numba.njit(cache=True, **options)``, falling back to no cache where it cannot be kept.
+
+    An unwritable install without a writable user cache has no cache *locator* (numba raises at
+    decoration, i.e. at import); a full disk or a file-size limit (EFBIG, ENOSPC) fails the cache
+    write after a compilation, inside the first call.  Either way the kernels still run, compiled in
+    memory, and the run says so once (:func:`_cache_warning`) instead of failing.
+    """
+    def decorate(f):
+        try:
+            disp = _nb.njit(cache=True, **options)(f)
+        except RuntimeError as err:  # "cannot cache function ...: no locator available for file ..."
+            _cache_warning(str(err).split(": ", 1)[-1])
+            return _nb.njit(**options)(f)
+        save = disp._cache.save_overload
+
+        def save_or_drop(sig, data):
+            try:
+                save(sig, data)
+            except OSError as err:
+                from numba.core.caching import NullCache
+
+                disp._cache = NullCache()
+                _cache_warning(f"writing it failed: {err.strerror or err}")
+        disp._cache.save_overload = save_or_drop
+        return disp
+    return decorate
+
+
 if AVAILABLE:
-    _jit = _nb.njit(parallel=True, cache=True, nogil=True)
-    _serial = _nb.njit(cache=True, nogil=True)
+    _jit = _cached(parallel=True, nogil=True)
+    _serial = _cached(nogil=True)
     prange = _nb.prange
 else:  # pragma: no cover
     def _jit(f):
@@ -171,7 +214,7 @@ def jackknife_rows(w):  # pragma: no cover - compiled
 
 
 if AVAILABLE:
-    _inline = _nb.njit(inline="always", cache=True)
+    _inline = _cached(inline="always")
 else:  # pragma: no cover
     def _inline(f):
         return f
