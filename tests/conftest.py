@@ -56,3 +56,16 @@ def small_full_path(small_full, tmp_path_factory):
     path = tmp_path_factory.mktemp("small") / "full.nc"
     small_full.to_netcdf(path)
     return path
+
+
+#: files whose tests go to whichever xdist worker is free, one by one: long study runs sharing no fixture
+#: (every other file's tests run on one worker, so that its module fixtures are solved once)
+SPREAD = {"test_studies.py"}
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist's ``--dist loadgroup`` (pyproject's addopts): one group per test file but SPREAD."""
+    for item in items:
+        if item.path.name not in SPREAD:
+            item.add_marker(pytest.mark.xdist_group(item.path.stem))
