@@ -225,19 +225,31 @@ def test_a_registered_method_is_solved_written_and_read(tmp_path):
         SolverConfig(method="full-copy")
 
 
-def test_tilt_reaches_an_anisotropic_stress():
+def test_tilt_reaches_an_anisotropic_stress(tilted_full):
     """<w_x>/<w_y> within 1 % under exponential tilting: the MSTE at 1.5 (flagged by ForceTailWarning);
     the full solver at 1.1 and 1/1.1 on the paper's fabric and at 1.5 on the fabric 1 + 0.9 cos 2 theta
     (its untilted ratio is 1.32; the isotropic fabric saturates near 1.23).  The full solver's tilt is semidefinite: only
-    the load that must shrink carries a multiplier (an antisymmetric one has no fixed point)."""
-    aniso = Fabric(kind="anisotropic", epsilon=0.9, quartered=False)
-    cases = (("msa-1", 1.5, Fabric(), 10_000, 0.5), ("full", 1.1, Fabric(), 10_000, 0.5),
-             ("full", 1 / 1.1, Fabric(), 5_000, 0.5), ("full", 1.5, aniso, 10_000, 0.25))
-    for method, ratio, fabric, n, ess_min in cases:
-        scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40), seed=4)
+    the load that must shrink carries a multiplier (an antisymmetric one has no fixed point).
+
+    Sizes: the full solver's tilt is solved on the final population, so its ratio is met to rounding at any
+    size; the two mild ratios run at k = 8 (ESS 0.82 and 0.79 measured, against 0.78 and 0.74 at k = 32 and
+    twice the grains).  The strong one keeps k = 32 and 10 000 grains (ESS 0.33): with fewer candidates its
+    multiplier nears the clip (about 30 at k = 8 or 16, against 13 at k = 32; k = 8 missed 1.5 by 2 %)."""
+    from .conftest import TILTED_FULL
+
+    cases = (("msa-1", 1.5, Fabric(), 5_000, 0.5, None), ("full", 1.1, Fabric(), 5_000, 0.5, 8),
+             ("full", 1 / 1.1, Fabric(), 2_500, 0.5, 8), ("full", 1.5, "conftest", 10_000, 0.25, 32))
+    for method, ratio, fabric, n, ess_min, k in cases:
+        if fabric == "conftest":  # the same solve, shared with test_sampling (conftest.TILTED_FULL)
+            sol, caught = tilted_full
+            assert sol.config.n_grains == n and sol.config.k == k and sol.scene == TILTED_FULL["scene"]
+            assert sol.scene.stress.w_x / sol.scene.stress.w_y == pytest.approx(ratio)
+        else:
+            scene = Scene(fabric=fabric, stress=Stress(ratio / (1 + ratio), 1 / (1 + ratio)))
+            kw = {} if k is None else dict(k=k)
+            with warnings.catch_warnings(record=True) as caught:
+                warnings.simplefilter("always")
+                sol = solve(scene, SolverConfig(method=method, n_grains=n, max_iter=40, **kw), seed=4)
         tail = [w for w in caught if issubclass(w.category, ForceTailWarning)]
         # the MSTE meets 1.5 on the paper's fabric through a runaway x-axis force tail (its multipliers
         # are indefinite): flagged; the full solver's semidefinite tilt keeps a healthy tail
@@ -263,7 +275,8 @@ def test_full_solver_breakdown_under_strong_stress_anisotropy_is_flagged():
     scene = Scene(stress=Stress(0.6, 0.4))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sol = solve(scene, SolverConfig(method="full", n_grains=10_000, max_iter=30), seed=4)
+        # k = 8: the same breakdown (measured: not converged, degeneracy and stress warnings, at k = 8 and 32)
+        sol = solve(scene, SolverConfig(method="full", n_grains=10_000, max_iter=30, k=8), seed=4)
     kinds = {type(w.message) for w in caught}
     assert WeightDegeneracyWarning in kinds
     assert not sol.converged or sol.result.history["ess"][-1] < 0.3
@@ -331,7 +344,7 @@ def test_unreachable_stress_anisotropy_is_flagged():
 
     scene = Scene(stress=Stress(0.75, 0.25))
     with pytest.warns(StressTargetWarning, match="miss the scene's stress"):
-        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=20), seed=1)
+        sol = solve(scene, SolverConfig(method="full", n_grains=3000, max_iter=20, k=8), seed=1)  # as at k = 32
     assert not sol.converged and sol.dataset.attrs["converged"] == 0
     assert sol.result.status == "stress-target-missed"
 
@@ -342,7 +355,8 @@ def test_anisotropic_fabric_keeps_isotropic_stress():
 
     scene = Scene(fabric=Fabric(kind="anisotropic", epsilon=0.6))
     for method in ("msa-1", "full"):
-        sol = solve(scene, SolverConfig(method=method, n_grains=5000, max_iter=40), seed=1)
+        k = {"k": 8} if method == "full" else {}  # the ratio is the tilt's target, met at any k (1 - 1e-14 at 8)
+        sol = solve(scene, SolverConfig(method=method, n_grains=5000, max_iter=40, **k), seed=1)
         s = sol.sample
         assert sol.solver.control == "tilt"
         assert s.load_ratio() == pytest.approx(1.0, rel=0.01)
@@ -431,8 +445,9 @@ def test_acceleration_keeps_the_fixed_point():
     """Same seed, accelerate on and off (20 000 grains): the converged P_f agree within
     4 x the noise floor (as the fixed-point test above: the floor is the L1 noise of one
     iteration's P_f; the pooled laws are less noisy), and the accelerated run jumps at
-    least once and needs no more iterations."""
-    base = dict(method="full", n_grains=20_000, max_iter=40)
+    least once and needs no more iterations.  At k = 8 (the module's full solution's): measured
+    a jump of 3.3, 13 against 19 iterations, L1 0.69 floors."""
+    base = dict(method="full", n_grains=20_000, max_iter=40, k=8)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = solve(Scene(), SolverConfig(**base, accelerate=True), seed=5)
