@@ -843,6 +843,26 @@ def _slice_point(origin, basis, y, i, j, b, d):  # pragma: no cover - compiled
     return x if x > 0.0 else 0.0
 
 
+@_inline
+def _z_candidate(origin, basis, y, lc, i, j, z, d, uu, rows, flat, n_x, inv_sdx, last, x_last, tail_slope,
+                 inv_scale, log_scale, power, u_power):  # pragma: no cover - compiled
+    """log w before the proposal's log q, and the loads (w_x, w_y), of candidate j of grain i of ``full-z``
+    (F = u x on the slice): shared by ``z_log_weights`` and ``z_fused``."""
+    lp = 0.0
+    for b in range(z):
+        F = _slice_point(origin, basis, y, i, j, b, d) * uu
+        lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
+    lw = power * lp
+    if u_power != 0:
+        lw += u_power * math.log(uu)
+    cx = lc[i, 0, 0]
+    cy = lc[i, 1, 0]
+    for a in range(d):
+        cx += y[i, j, a] * lc[i, 0, 1 + a]
+        cy += y[i, j, a] * lc[i, 1, 1 + a]
+    return lw, cx * uu, cy * uu
+
+
 @_jit
 def z_log_weights(y, u, logq, origin, basis, rows, lc, flat, n_x, inv_sdx, x_last, tail_slope, inv_scale,
                   log_scale, power, u_power, lw_out, wx_out, wy_out):  # pragma: no cover - compiled
@@ -855,22 +875,11 @@ def z_log_weights(y, u, logq, origin, basis, rows, lc, flat, n_x, inv_sdx, x_las
     last = n_x - 1.000001
     for i in prange(m):
         for j in range(k):
-            uu = u[i, j]
-            lp = 0.0
-            for b in range(z):
-                F = _slice_point(origin, basis, y, i, j, b, d) * uu
-                lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
-            lw = power * lp
-            if u_power != 0:
-                lw += u_power * math.log(uu)
+            lw, wx, wy = _z_candidate(origin, basis, y, lc, i, j, z, d, u[i, j], rows, flat, n_x, inv_sdx, last,
+                                      x_last, tail_slope, inv_scale, log_scale, power, u_power)
             lw_out[i, j] = lw - logq[i, j]
-            cx = lc[i, 0, 0]
-            cy = lc[i, 1, 0]
-            for a in range(d):
-                cx += y[i, j, a] * lc[i, 0, 1 + a]
-                cy += y[i, j, a] * lc[i, 1, 1 + a]
-            wx_out[i, j] = cx * uu
-            wy_out[i, j] = cy * uu
+            wx_out[i, j] = wx
+            wy_out[i, j] = wy
 
 
 @_jit
@@ -955,20 +964,10 @@ def z_fused(key_u, key_x, lo, width, origin, basis, knots, log_dens, b_tail, row
                     break
             if npr < 0:
                 break
-            lp = 0.0
-            for b in range(z):
-                F = _slice_point(origin, basis, y_out, i, j, b, d) * uu
-                lp += _log_p(F, rows[i, b] * n_x, flat, n_x, inv_sdx, last, x_last, tail_slope, inv_scale) - log_scale
-            lw = power * lp
-            if u_power != 0:
-                lw += u_power * math.log(uu)
+            lw, wx, wy = _z_candidate(origin, basis, y_out, lc, i, j, z, d, uu, rows, flat, n_x, inv_sdx, last,
+                                      x_last, tail_slope, inv_scale, log_scale, power, u_power)
             lw_out[i, j] = lw - lq
             u_out[i, j] = uu
-            cx = lc[i, 0, 0]
-            cy = lc[i, 1, 0]
-            for a in range(d):
-                cx += y_out[i, j, a] * lc[i, 0, 1 + a]
-                cy += y_out[i, j, a] * lc[i, 1, 1 + a]
-            wx_out[i, j] = cx * uu
-            wy_out[i, j] = cy * uu
+            wx_out[i, j] = wx
+            wy_out[i, j] = wy
         props_out[i] = npr
