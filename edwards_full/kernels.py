@@ -371,6 +371,25 @@ def counter_uniform(key: int, ctr: np.ndarray) -> np.ndarray:
     return ((z >> _U64(11)).astype(np.float64) + 0.5) * _kernels.TWO_M53
 
 
+def _proposal_draw(y01: np.ndarray, knots: np.ndarray, log_dens: np.ndarray, b_tail: float,
+                   tail_uniform) -> tuple[np.ndarray, np.ndarray]:
+    """Draws u from a tabulated proposal (``knots.size`` segments of equal probability, the last one an
+    exponential tail of rate ``b_tail``) and their log densities, by inversion of the uniforms ``y01``;
+    ``tail_uniform(mask)`` gives the second uniforms of the tail's draws (their own stream positions)."""
+    n_seg = knots.size
+    y = y01 * n_seg
+    seg = np.minimum(y.astype(np.intp), n_seg - 1)
+    body = seg < n_seg - 1
+    sb = np.where(body, seg, 0)
+    u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
+    lq = log_dens[seg].copy()
+    if not np.all(body):  # the exponential tail
+        ex = -np.log(tail_uniform(~body)) / b_tail
+        u[~body] = knots[-1] + ex
+        lq[~body] -= b_tail * ex
+    return u, lq
+
+
 def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple, key: int, k: int, chunk: int,
                      stratify: bool, power: float, jackknife: bool) -> tuple:
     """Pass 1 and the weights of one iteration, the draws from per-candidate counter streams.
@@ -414,7 +433,6 @@ def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple
     from .weights import jackknife_weights, normalise_log_weights
 
     stream = _U64(_kernels.STREAM)
-    n_seg = knots.size
     mom = np.zeros(4)
     bad = 0
     for c0 in range(0, n, chunk):
@@ -422,16 +440,8 @@ def fused_candidates(grains: FixedGrains, dens: "DensityEstimate", params: tuple
         m = sl.stop - sl.start
         base = (np.arange(c0 * k, (c0 + m) * k, dtype=np.uint64) * stream).reshape(m, k)
         r = counter_uniform(key, base)
-        y = counter_uniform(key, base + _U64(1)) * n_seg
-        seg = np.minimum(y.astype(np.intp), n_seg - 1)
-        body = seg < n_seg - 1
-        sb = np.where(body, seg, 0)
-        u = knots[sb] + (y - sb) * (knots[sb + 1] - knots[sb])
-        lq = log_dens[seg].copy()
-        if not np.all(body):  # the exponential tail
-            ex = -np.log(counter_uniform(key, base[~body] + _U64(2))) / b_tail
-            u[~body] = knots[-1] + ex
-            lq[~body] -= b_tail * ex
+        u, lq = _proposal_draw(counter_uniform(key, base + _U64(1)), knots, log_dens, b_tail,
+                               lambda tail: counter_uniform(key, base[tail] + _U64(2)))
         u_pos = (np.arange(k)[None, :] % strata + r) / strata if strata > 1 else r
         s_c = st.s_lo[sl, None] + u_pos * grains.width[sl, None]
         g = 0.5 * (st.c[sl, None, :] + s_c[..., None] * st.d[sl, None, :])
@@ -601,7 +611,6 @@ def z_fused_candidates(cone, table: tuple, keys: tuple[int, int], k: int, load_c
             raise RuntimeError(f"slice sampling: {int(np.sum(props < 0))} grains with z = {z} still had a point "
                                "outside the slice after the stream's rejection rounds (a near-degenerate grain?)")
         return y, u, lw, wx, wy, None, int(props.sum())
-    n_seg = knots.size
     y, u, lq = np.empty((m, k, d)), np.empty((m, k)), np.empty((m, k))
     props = 0
     plane = _U64(m * k * d)
@@ -609,17 +618,8 @@ def z_fused_candidates(cone, table: tuple, keys: tuple[int, int], k: int, load_c
         sl = slice(c0, min(c0 + chunk, m))
         mc = sl.stop - sl.start
         cand = np.arange(c0 * k, (c0 + mc) * k, dtype=np.uint64).reshape(mc, k)
-        yy = counter_uniform(key_u, _U64(2) * cand) * n_seg
-        seg = np.minimum(yy.astype(np.intp), n_seg - 1)
-        body = seg < n_seg - 1
-        sb = np.where(body, seg, 0)
-        uc = knots[sb] + (yy - sb) * (knots[sb + 1] - knots[sb])
-        lqc = log_dens[seg].copy()
-        if not np.all(body):  # the exponential tail
-            ex = -np.log(counter_uniform(key_u, _U64(2) * cand[~body] + _U64(1))) / b_tail
-            uc[~body] = knots[-1] + ex
-            lqc[~body] -= b_tail * ex
-        u[sl], lq[sl] = uc, lqc
+        u[sl], lq[sl] = _proposal_draw(counter_uniform(key_u, _U64(2) * cand), knots, log_dens, b_tail,
+                                       lambda tail: counter_uniform(key_u, _U64(2) * cand[tail] + _U64(1)))
         lo, wd = cone.lo[sl], width[sl]
         yc = np.empty((mc, k, d))
         for a in range(d):
