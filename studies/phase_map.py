@@ -196,7 +196,7 @@ def report(got: dict) -> str:
     tp = got.get("throughput")
     if tp:
         a, b = tp["in_process"], tp["workers_2"]
-        out += ["## Throughput (one run each, on a 2-core machine shared with other jobs: the ratio only)", "",
+        out += ["## Throughput (one run each, 2-core machine)", "",
                 f"`{tp['command']}`: {a['points']} points ({json.dumps(tp.get('spec', dict(ratios=[1], epsilons=[0])))}, "
                 "both methods): in process "
                 f"{a['points_per_minute']:.2f} points/min ({a['seconds']:.0f} s), 2 workers "
@@ -209,8 +209,8 @@ def report(got: dict) -> str:
                 "workers at once: two solves of a 1.6 GB working set share the two cores' caches and memory "
                 "bandwidth).  Load average (1 min) before and after: in process "
                 f"{', '.join(f'{x:.1f}' for x in a.get('load_average', []))}, 2 workers "
-                f"{', '.join(f'{x:.1f}' for x in b.get('load_average', []))}: other jobs shared the two cores, "
-                "so the wall times measure the share each process got, not the executors alone.", ""]
+                f"{', '.join(f'{x:.1f}' for x in b.get('load_average', []))} (a load above 2: other jobs shared the "
+                "two cores, and the wall times measure the share each process got).", ""]
     return "\n".join(out)
 
 
