@@ -446,8 +446,10 @@ def test_acceleration_keeps_the_fixed_point():
     4 x the noise floor (as the fixed-point test above: the floor is the L1 noise of one
     iteration's P_f; the pooled laws are less noisy), and the accelerated run jumps at
     least once and needs no more iterations.  At k = 8 (the module's full solution's): measured
-    a jump of 3.3, 13 against 19 iterations, L1 0.69 floors."""
-    base = dict(method="full", n_grains=20_000, max_iter=40, k=8)
+    a jump of 3.3, 13 against 19 iterations, L1 0.69 floors.  Without the default burn-in on 1/8 of
+    the grains: at 20 000 grains that stage is 4096 grains, whose noise floor is too high for a jump
+    (measured: no jump, 20 iterations either way), so the jumps are tested on all the grains."""
+    base = dict(method="full", n_grains=20_000, max_iter=40, k=8, burn_in_grains=1.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         a = solve(Scene(), SolverConfig(**base, accelerate=True), seed=5)
