@@ -45,7 +45,7 @@ from .fixedpoint import residual_grid
 from .population import GrainSample
 from .proposals import proposal_for
 from .scene import Scene, Symmetry
-from .solver import (MIN_BURN_IN_GRAINS, RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, burn_in_grains,
+from .solver import (RESCALE_NEEDS_ISOTROPIC_STRESS, Rule, Solver, StoredLaw, burn_in_grains,
                      stress_control)
 from .start import draw_start_forces
 from .statics import GrainStatics

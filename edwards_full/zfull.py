@@ -51,10 +51,10 @@ from . import kernels
 from .config import SolverConfig
 from .density import ContactBinner
 from .errors import ConfigError
-from .full import MIN_BURN_IN_GRAINS, PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
+from .full import PILOT_SEED, FullSolver, FullState, _mix, _tail_slope
 from .population import GrainSample
 from .scene import Scene
-from .solver import Rule, StoredLaw
+from .solver import Rule, StoredLaw, burn_in_grains
 from .start import draw_start_forces
 from .weights import Weights
 from .zgrains import ZBlock, ZGrains, ZSample, _load_coefficients
@@ -164,19 +164,11 @@ class ZFullSolver(FullSolver):
         self.slice_acceptance: dict[int, float] = {}
 
     @property
-    def n_grains(self) -> int:
-        """Grains of every z (``statics`` holds the four-contact ones only): the driver's full stage."""
-        return self.grains.n
-
-    @property
     def coarse_grains(self) -> int:
         """Grains of the burn-in's first stage (``burn_in_grains`` of them, as the full solver's): the first
         grains of every z in proportion (each block's grains are independent draws)."""
-        n, f = self.grains.n, self.config.burn_in_grains
-        m = max(MIN_BURN_IN_GRAINS, int(round(f * n)))
-        if not 0 < f < 1 or type(self).step is not ZFullSolver.step or 2 * m > n:
-            return n
-        return m
+        n = self.grains.n
+        return n if type(self).step is not ZFullSolver.step else burn_in_grains(n, self.config.burn_in_grains)
 
     def _active(self) -> tuple[ZGrains, list, list, list]:
         """The grains the next step takes (the first of each block, ``n_active`` in all, in proportion to
@@ -189,6 +181,10 @@ class ZFullSolver(FullSolver):
             share = sizes * m / n
             take = np.floor(share).astype(int)
             take[np.argsort(take - share)[:m - int(take.sum())]] += 1  # largest remainders
+            # every z keeps a grain (a rare z would otherwise have an empty block: NaN per-z ESS, moments / 0)
+            while np.any((take == 0) & (sizes > 0)):  # m >= 4096 grains, at most four blocks
+                take[np.argmax(take)] -= 1
+                take[np.flatnonzero((take == 0) & (sizes > 0))[0]] += 1
             G = ZGrains(tuple(b.subset(slice(0, int(t))) for b, t in zip(self.grains.blocks, take)))
             self._prefix = (m, G, [c[:t] for c, t in zip(self._load_coef, take)],
                             [r[:t] for r, t in zip(self._rows, take)], [th[:t] for th, t in zip(self._theta_red, take)])

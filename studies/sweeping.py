@@ -45,12 +45,12 @@ def run(spec: dict, name: str, args: argparse.Namespace) -> xr.Dataset:
     (``SystemExit``), before any solve.
     """
     work = work_dir(args)
-    work.mkdir(parents=True, exist_ok=True)
     out = work / f"{name}.nc"
     try:
         sp = parse_spec(spec, where=name)
         if args.workers is not None and args.workers < 1:
             raise SweepError(f"--workers must be >= 1, got {args.workers}")
+        work.mkdir(parents=True, exist_ok=True)  # after the checks: a refused run leaves no directory
         return run_sweep(sp, out, workers=args.workers, resume=args.resume, progress=not args.quiet)
     except SweepError as err:
         sys.stderr.write(f"error: {err}\n")

@@ -139,3 +139,39 @@ def test_python_m_entry_point():
     r = subprocess.run([sys.executable, "-m", "edwards_full", "scene", "--default"], capture_output=True,
                        text=True, timeout=120)
     assert r.returncode == 0 and Scene.from_json(r.stdout) == Scene()
+
+
+def test_resume_inside_and_after_the_burn_in_on_a_share_of_the_grains(tmp_path):
+    """10 000 grains: the default burn-in steps 4096 of them first (smaller runs have no such stage).  Stopped
+    (Ctrl-C) inside that stage and just after its switch to all the grains, then resumed from the last
+    checkpoint: the history (residuals, floors, grains and k of every iteration), the iteration it converged
+    at and the pooled grains are the uninterrupted run's, bit for bit (the checkpoint holds the stage)."""
+    import warnings
+
+    class Stop:
+        def __init__(self, at):
+            self.at = at
+
+        def __call__(self, it, hist):
+            if it == self.at:
+                raise KeyboardInterrupt
+
+    cfg = SolverConfig(method="full", n_grains=10_000, k=8, max_iter=30)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        straight = solve(Scene(), cfg, seed=3)
+        grains = straight.result.history["grains"]
+        first_all = grains.index(10_000.0)  # the first iteration on all the grains
+        assert 0 < first_all and grains[0] == 4096.0
+        for at in (2, first_all + 1):
+            ck = tmp_path / f"ck{at}.nc"
+            try:
+                solve(Scene(), cfg, seed=3, checkpoint=ck, checkpoint_every=2, progress=Stop(at))
+            except KeyboardInterrupt:
+                pass
+            res = solve(Scene(), cfg, seed=3, resume=ck)
+            a, b = res.result.history, straight.result.history
+            for key in ("residual", "residual_lag", "noise_floor", "grains", "candidates"):
+                assert np.array_equal(a[key], b[key], equal_nan=True), (at, key)
+            assert res.result.converged_at == straight.result.converged_at
+            assert np.array_equal(res.sample.t, straight.sample.t)

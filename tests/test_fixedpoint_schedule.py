@@ -15,7 +15,7 @@ import pytest
 
 from edwards_full import Scene, SolverConfig, solve
 from edwards_full.fixedpoint import NonConvergenceWarning, l1_distance, pf_histogram
-from edwards_full.full import MIN_BURN_IN_GRAINS
+from edwards_full.solver import MIN_BURN_IN_GRAINS
 
 N = 20_000
 PLAIN = dict(method="full", n_grains=N, k=16, burn_in_k=0, burn_in_grains=1.0, pool_streak=False)

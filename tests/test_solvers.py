@@ -268,8 +268,10 @@ def test_tilt_reaches_an_anisotropic_stress(tilted_full):
 
 def test_full_solver_breakdown_under_strong_stress_anisotropy_is_flagged():
     """<w_x>/<w_y> = 1.5: the tilt the full recursion needs outgrows the force tail on rays near
-    s = 1, the weights condense on the largest loads (ESS about 0.15) and P_f degenerates.
-    That must be reported, not returned as a solution."""
+    s = 1, the weights condense on the largest loads (ESS about 0.15 at k = 32; 0.40 at the k = 8
+    here, measured) and the recursion does not converge.  That must be reported, not returned as a
+    solution: the last assertion is the one a reachable ratio fails (1.22 converges with ESS 0.40),
+    the degeneracy warning fires at both."""
     from edwards_full.full import WeightDegeneracyWarning
 
     scene = Scene(stress=Stress(0.6, 0.4))
