@@ -190,34 +190,40 @@ def normalise_rows(logw, w_out, ess_out):  # pragma: no cover - compiled
         ess_out[i] = _normalise_row(logw[i], m, w_out[i], k)
 
 
-@_jit
-def jackknife_rows(w):  # pragma: no cover - compiled
-    """In place: :func:`edwards_full.population.jackknife_weights` (same formulas)."""
-    n, k = w.shape
-    for i in prange(n):
-        S = 0.0
-        mx = 0.0
-        for j in range(k):
-            S += w[i, j]
-            if w[i, j] > mx:
-                mx = w[i, j]
-        if mx > 0.5 * S:  # one candidate dominates: keep the plain weights
-            for j in range(k):
-                w[i, j] /= S
-            continue
-        A = 0.0
-        for j in range(k):
-            A += 1.0 / (S - w[i, j])
-        for j in range(k):
-            wj = w[i, j]
-            w[i, j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
-
-
 if AVAILABLE:
     _inline = _cached(inline="always")
 else:  # pragma: no cover
     def _inline(f):
         return f
+
+
+@_inline
+def _jackknife_row(w_row, k):  # pragma: no cover - compiled
+    """In place, one grain's k weights: :func:`edwards_full.population.jackknife_weights` (same formulas)."""
+    S = 0.0
+    mx = 0.0
+    for j in range(k):
+        S += w_row[j]
+        if w_row[j] > mx:
+            mx = w_row[j]
+    if mx > 0.5 * S:  # one candidate dominates: keep the plain weights
+        for j in range(k):
+            w_row[j] /= S
+        return
+    A = 0.0
+    for j in range(k):
+        A += 1.0 / (S - w_row[j])
+    for j in range(k):
+        wj = w_row[j]
+        w_row[j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
+
+
+@_jit
+def jackknife_rows(w):  # pragma: no cover - compiled
+    """In place: :func:`edwards_full.population.jackknife_weights` (same formulas)."""
+    n, k = w.shape
+    for i in prange(n):
+        _jackknife_row(w[i], k)
 
 
 @_inline
@@ -739,22 +745,7 @@ def fused_candidates(key, s_lo, width, c, d, rows, knots, log_dens, b_tail, flat
             # the weights within the grain (as weights.normalise_log_weights), then the jackknife
             ess_out[i] = _normalise_row(logw_out[i], mx, w_out[i], k)
             if jack:
-                S = 0.0
-                wmax = 0.0
-                for j in range(k):
-                    S += w_out[i, j]
-                    if w_out[i, j] > wmax:
-                        wmax = w_out[i, j]
-                if wmax > 0.5 * S:
-                    for j in range(k):
-                        w_out[i, j] /= S
-                else:
-                    A = 0.0
-                    for j in range(k):
-                        A += 1.0 / (S - w_out[i, j])
-                    for j in range(k):
-                        wj = w_out[i, j]
-                        w_out[i, j] = wj * (k / S) - (A - 1.0 / (S - wj)) * wj * ((k - 1) / k)
+                _jackknife_row(w_out[i], k)
             for j in range(k):
                 w = w_out[i, j]
                 tj = t_out[i, j]
