@@ -380,15 +380,8 @@ class FullSolver(Solver):
                     tilt_reached=float(self.tilt_reached))
         if weights.jackknifed:
             diag["negative_weight_fraction"] = weights.negative_fraction
-        self._last_bandwidth = dens.bandwidth[0]
-        self._check_weights(diag)
         mom = kernels.weighted_moments(W, t, G)  # W t, W t^2, W u, W u^2 (u = t G), per grain
-        if self.control == "rescale" or self.hybrid:
-            growth = float(mom[0] / self.target.sum())
-            t /= growth
-            mom /= [growth, growth ** 2, growth, growth ** 2]
-            diag["growth"] = growth
-        sample = GrainSample(st, s, t, W)
+        sample, mom = self._checked_sample(diag, dens, st, s, t, W, mom, self.control == "rescale" or self.hybrid)
         if not estimate:
             return state, sample, diag
         # pass 2: bin the weighted contacts of every candidate
@@ -396,6 +389,18 @@ class FullSolver(Solver):
         binner = ContactBinner(self.symmetry, cfg.grid, mean_F)
         kernels.bin_candidates(binner, grains, s, t, W, self.chunk)
         return self._next_state(binner, s, t, W, mean_F, dens, lam, mom), sample, diag
+
+    def _checked_sample(self, diag: dict, dens, st, s, t, W, mom, rescale: bool):
+        """Pass 1's end, shared by both steps: the weights checked (warnings), the loads rescaled to the
+        target where the stress control rescales (``t`` in place; ``diag["growth"]``), the grain sample."""
+        self._last_bandwidth = dens.bandwidth[0]
+        self._check_weights(diag)
+        if rescale:
+            growth = float(mom[0] / self.target.sum())
+            t /= growth
+            mom = mom / [growth, growth ** 2, growth, growth ** 2]
+            diag["growth"] = growth
+        return GrainSample(st, s, t, W), mom
 
     def _next_state(self, binner: ContactBinner, s, t, W, mean_F: float, dens, lam, mom) -> FullState:
         """The next state from the binned contacts: the density (damped), the proposal's moments.
@@ -444,13 +449,7 @@ class FullSolver(Solver):
                     tilt_reached=float(self.tilt_reached))
         if cfg.weights == "jackknife":
             diag["negative_weight_fraction"] = float(np.count_nonzero(W < 0) / W.size)
-        self._last_bandwidth = dens.bandwidth[0]
-        self._check_weights(diag)
-        growth = float(mom[0] / self.target.sum())
-        t /= growth
-        mom = mom / [growth, growth ** 2, growth, growth ** 2]
-        diag["growth"] = growth
-        sample = GrainSample(st, s, t, W)
+        sample, mom = self._checked_sample(diag, dens, st, s, t, W, mom, True)
         if not estimate:
             return state, sample, diag
         mean_F = float(mom[2] / 4)
