@@ -37,26 +37,39 @@ from edwards_full import Scene, SolverConfig, _kernels, solve
 from . import fixed_point
 
 
+def timed_solve(config: SolverConfig, seed: int):
+    """The paper's scene solved: (solution, wall seconds, CPU seconds of this process)."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    sol = solve(Scene(), config, seed=seed)
+    return sol, time.perf_counter() - t0, time.process_time() - c0
+
+
+def convergence_row(sol, total: float, cpu: float) -> dict:
+    """What a benchmark row says of a solve: converged, iterations and seconds to convergence, the totals
+    with the pooled iterations, the final residual and floor, and its fixed-point record."""
+    h = sol.result.history
+    it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
+    return {"converged": bool(sol.converged), "iterations": int(it + 1),
+            "seconds_to_convergence": float(h["wall_time"][it]),
+            "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
+            "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
+            "_record": fixed_point.record(sol, total)}
+
+
 def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     before = _kernels.ENABLED
     _kernels.ENABLED = kernels and before  # EDWARDS_FULL_NUMBA=0 (or no numba) keeps them off
     try:
-        t0, c0 = time.perf_counter(), time.process_time()
-        sol = solve(Scene(), SolverConfig(method=method, n_grains=n, **kw), seed=seed)
-        total, cpu = time.perf_counter() - t0, time.process_time() - c0
+        sol, total, cpu = timed_solve(SolverConfig(method=method, n_grains=n, **kw), seed)
     finally:
         _kernels.ENABLED = before
     h = sol.result.history
     bench.histories[(method, kernels, tuple(sorted(kw.items())))] = h
     kw = {**kw, "kernels": bool(kernels and before)}
-    it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     wall = np.asarray(h["wall_time"])
     per_it = float(np.median(np.diff(wall))) if wall.size > 1 else float("nan")
-    return {"method": method, "n_grains": n, **kw, "converged": sol.converged, "iterations": int(it + 1),
-            "seconds_to_convergence": float(wall[it]), "seconds_per_iteration": per_it,
-            "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
-            "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
-            "_record": fixed_point.record(sol, total)}
+    return {"method": method, "n_grains": n, **kw, **convergence_row(sol, total, cpu),
+            "seconds_per_iteration": per_it}
 
 
 def main(argv=None) -> int:

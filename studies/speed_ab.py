@@ -16,7 +16,6 @@ import argparse
 import json
 import os
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -25,6 +24,7 @@ from edwards_full import Scene, SolverConfig, solve
 from edwards_full.fixedpoint import l1_distance
 
 from . import fixed_point
+from .benchmark import convergence_row, timed_solve
 
 #: the variants, as SolverConfig changes from the default
 OLD = dict(burn_in_grains=1.0, burn_in_k=8, pool_streak=False)  # the schedule before issue 16's
@@ -41,19 +41,13 @@ VARIANTS = {
 
 
 def one(variant: str, n: int, seed: int, k: int, method: str = "full") -> dict:
-    t0, c0 = time.perf_counter(), time.process_time()
-    sol = solve(Scene(), SolverConfig(method=method, n_grains=n, k=k, **VARIANTS[variant]), seed=seed)
-    total, cpu = time.perf_counter() - t0, time.process_time() - c0
+    sol, total, cpu = timed_solve(SolverConfig(method=method, n_grains=n, k=k, **VARIANTS[variant]), seed)
     h = sol.result.history
-    it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
     g, c = np.asarray(h["grains"]), np.asarray(h["candidates"])
     coarse = (g < n) | (c < k)
     return {"method": method, "variant": variant, "config": VARIANTS[variant], "seed": seed, "n_grains": n,
-            "converged": bool(sol.converged), "iterations": int(it + 1), "burn_in_iterations": int(coarse.sum()),
-            "iterations_run": len(h["wall_time"]), "seconds_to_convergence": float(h["wall_time"][it]),
-            "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
-            "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
-            "_record": fixed_point.record(sol, total)}
+            **convergence_row(sol, total, cpu), "burn_in_iterations": int(coarse.sum()),
+            "iterations_run": len(h["wall_time"])}
 
 
 def main(argv=None) -> int:
