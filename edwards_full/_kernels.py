@@ -521,6 +521,57 @@ def reduce_angles(theta, level, out):  # pragma: no cover - compiled
 
 
 @_jit
+def thin_rows(weight, u, m, out):  # pragma: no cover - compiled
+    """Systematic draws of ``m`` columns within every row, as ``kernels.thin_columns``' numpy path.
+
+    Row i: positions (u_i + r) / m on the cumulative sum of its clipped, normalised weights (the
+    last set to 1; no positive weight: uniform); column j takes min(floor(m cw_j - u_i) + 1, m)
+    minus the count of the columns before it.  ``out`` (n, m) int.
+    """
+    n, k = weight.shape
+    for i in prange(n):
+        total = 0.0
+        for j in range(k):
+            if weight[i, j] > 0.0:
+                total += weight[i, j]
+        uniform = not total > 0.0
+        if uniform:
+            total = float(k)
+        cw = 0.0
+        done = 0
+        for j in range(k):
+            wj = 1.0 if uniform else max(weight[i, j], 0.0)
+            cw = 1.0 if j == k - 1 else cw + wj / total
+            below = math.floor(cw * m - u[i]) + 1.0
+            nb = int(min(max(below, 0.0), float(m)))
+            for r in range(done, nb):
+                out[i, r] = j
+            if nb > done:
+                done = nb
+
+
+@_jit
+def hist1d(x, w, unit, x_div, lo, hi, scale, n, hist_out):  # pragma: no cover - compiled
+    """Weighted histogram of x / x_div on uniform bins, as ``density.uniform_histogram``'s numpy path.
+
+    ``x`` (m,); ``w`` (m,) or, with ``unit``, ignored (counts); bin ``floor((x / x_div - lo) scale)``,
+    the last one holding ``hi``; values outside [lo, hi] and NaN dropped.  ``hist_out`` (nb, n): one
+    row per block of values (any fixed nb: the sums do not depend on the thread count).
+    """
+    m = x.size
+    nb = hist_out.shape[0]
+    for blk in prange(nb):
+        a, b = _block(m, nb, blk)
+        for i in range(a, b):
+            v = x[i] / x_div
+            if v >= lo and v <= hi:
+                j = int((v - lo) * scale)
+                if j > n - 1:
+                    j = n - 1
+                hist_out[blk, j] += 1.0 if unit else w[i]
+
+
+@_jit
 def hist2d(x, y, w, y_div, x_lo, x_hi, x_scale, nx, y_lo, y_hi, y_scale, ny, hist_out,
            outside_out):  # pragma: no cover - compiled
     """Weighted 2-D histogram on uniform bins, as ``sampling._bin_index`` + ``_hist``.

@@ -21,6 +21,7 @@ import xarray as xr
 
 from . import observables as ob
 from . import provenance
+from .density import uniform_histogram
 from .fabric import angle_density
 from .scene import Symmetry
 from .schema import FIT_FAMILIES, GRIDS, N_THETA_BINS, RESIDUAL_NORM, binned, entry, has_entry, variable
@@ -60,7 +61,7 @@ def _theta_ratio(theta: np.ndarray, scene: "Scene", repeats: float = 1.0) -> tup
         sym = Symmetry("reflect")
     red = sym.reduce(theta).ravel()
     edges = theta_edges(scene)
-    counts, _ = np.histogram(red, bins=edges)
+    counts = uniform_histogram(red, None, edges)
     c = _centers(edges)
     target = angle_density(scene.fabric, c)
     ratio = (counts / counts.mean()) / (target / target.mean())
@@ -142,7 +143,7 @@ class _Observed:
     def __init__(self, sol: "Solution") -> None:
         self.sol, self.res, self.scene, self.config = sol, sol.result, sol.scene, sol.config
         rng = np.random.default_rng(np.random.SeedSequence([sol.seed, THIN]))
-        self.sample = self.res.pooled.thin(THIN, rng).frozen()
+        self.sample = self.res.pooled.thin(THIN, rng)
 
     @cached_property
     def pdf_f(self):  # (P_f, <F>, n_eff of the contacts)
@@ -178,12 +179,10 @@ class _Observed:
 def _forces(o: _Observed) -> dict[str, xr.Variable]:
     P_f, _, _ = o.pdf_f
     P_fx, _, _ = o.pdf_fx
-    F, _, wc = o.sample.contacts()
-    t_rep = o.sample.contact_t()
     P_f_err = ob.pdf_f_error(o.sample, GRIDS["f_edges"], o.config.n_grains, P_F_BATCHES, n_eff=o.pdf_f[2])
     return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
             **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
-            "mean_F_t1": variable("mean_F_t1", float(np.average(F / t_rep, weights=wc))),
+            "mean_F_t1": variable("mean_F_t1", ob.contact_mean(o.sample, "F_over_t")),
             "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample))}
 
 

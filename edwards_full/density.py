@@ -30,12 +30,13 @@ import math
 import numpy as np
 from scipy import ndimage
 
+from . import kernels
 from .config import GridSpec  # noqa: F401  (a setting; importable from here as before)
 from .scene import Symmetry
 from .weights import kish_ess
 
 __all__ = ["GridSpec", "DensityEstimate", "ContactBinner", "estimate_density", "kish_ess", "boundary_kde_1d",
-           "boundary_kde_bandwidth"]
+           "boundary_kde_bandwidth", "reflected_smooth", "scaled_boundary_kde", "uniform_histogram", "uniform_histogram_2d"]
 
 
 @dataclass
@@ -294,7 +295,7 @@ class ContactBinner:
         if not self.one_d:
             r = self.rows(np.asarray(theta_red).ravel()) if rows is None else np.asarray(rows).ravel()
             ix += r * (self.grid.n_x + 1)
-        self.add_counts(np.bincount(ix, weights=w, minlength=self.hist.size), float(w.sum()), float(np.dot(w, w)))
+        self.add_counts(np.bincount(ix, weights=w, minlength=self.hist.size), float(w.sum()), _dot(w, w))
         self.add_spread(F, w, theta_red)
 
     @property
@@ -444,7 +445,7 @@ def estimate_density(F: np.ndarray, theta_red: np.ndarray | None, weights: np.nd
         raise FloatingPointError("non-finite force or weight passed to the density estimate")
     if w.sum() <= 0:
         raise FloatingPointError("all density weights are zero")
-    sigma = float(np.dot(F, w) / w.sum()) if scale is None else float(scale)
+    sigma = _dot(F, w) / float(w.sum()) if scale is None else float(scale)
     binner = ContactBinner(symmetry, grid, sigma)
     th = None if binner.one_d else np.asarray(theta_red, dtype=float).ravel()
     binner.add(F, w, th, rows)
@@ -508,6 +509,80 @@ def _exact_joint(x, th, w, symmetry, x_edges, th_edges, h_x, h_t):
     return dens.reshape(len(thc), len(xc))
 
 
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum(a * b) of two 1-D arrays by einsum: OpenBLAS's threaded ddot is 6 times slower on 2 busy cores
+    (measured at 10^6 values: 3.3 ms against 0.5 ms on one BLAS thread and 0.7 ms by einsum)."""
+    return float(np.einsum("i,i->", a, b))
+
+
+#: values a chunk of :func:`uniform_histogram`: its temporaries (8 MB) stay in cache and need no fresh pages
+HIST_CHUNK = 1 << 20
+
+
+def uniform_histogram(values: np.ndarray, weights: np.ndarray | None, edges: np.ndarray,
+                      scale: float = 1.0) -> np.ndarray:
+    """Weighted histogram of ``values / scale`` on uniform ``edges``.
+
+    As ``np.histogram(values / scale, bins=edges, weights=weights)``: the last bin holds its right
+    edge, values outside the edges (and NaN) are dropped; a value within rounding of an inner edge
+    may fall on either side of it.  The bin is found by arithmetic (:func:`edwards_full.kernels.uniform_histogram`:
+    compiled, or ``np.bincount`` a chunk of :data:`HIST_CHUNK` values at a time): linear in the values,
+    where ``np.histogram`` with an array of edges sorts every block (ten times slower at 3e7 values,
+    measured; tests/test_density.py holds the two equal).
+
+    Parameters
+    ----------
+    values : ndarray, shape (m,) or any
+        Flattened.
+    weights : ndarray, shape of ``values``, or None
+        None: counts.
+    edges : ndarray, shape (b + 1,)
+        Uniform, increasing.
+    scale : float
+        Divides the values (a unit), without a normalised copy of all of them.
+
+    Returns
+    -------
+    ndarray, shape (b,)
+    """
+    v = np.asarray(values, float).ravel()
+    w = None if weights is None else np.asarray(weights, float).ravel()
+    if w is not None and w.shape != v.shape:
+        raise ValueError(f"values and weights differ in size: {v.size} and {w.size}")
+    lo, hi, nb = float(edges[0]), float(edges[-1]), int(edges.size) - 1
+    if not np.allclose(np.diff(edges), (hi - lo) / nb):
+        raise ValueError("uniform_histogram needs uniform edges (np.histogram bins any)")
+    return kernels.uniform_histogram(v, w, lo, hi, nb, scale, HIST_CHUNK)
+
+
+def uniform_histogram_2d(x: np.ndarray, y: np.ndarray, weights: np.ndarray | None, x_edges: np.ndarray,
+                         y_edges: np.ndarray) -> np.ndarray:
+    """Weighted 2-D histogram on uniform edges, shape (b_x, b_y): ``np.histogram2d`` by arithmetic bins.
+
+    Parameters
+    ----------
+    x, y : ndarray, shape (m,) or any (flattened)
+    weights : ndarray, shape of ``x``, or None
+    x_edges : ndarray, shape (b_x + 1,)
+    y_edges : ndarray, shape (b_y + 1,)
+        Uniform, increasing; the last bin of each holds its right edge.
+    """
+    x, y = np.asarray(x, float).ravel(), np.asarray(y, float).ravel()
+    w = None if weights is None else np.asarray(weights, float).ravel()
+    nx, ny = int(x_edges.size) - 1, int(y_edges.size) - 1
+    if not (np.allclose(np.diff(x_edges), x_edges[1] - x_edges[0])
+            and np.allclose(np.diff(y_edges), y_edges[1] - y_edges[0])):
+        raise ValueError("uniform_histogram_2d needs uniform edges (np.histogram2d bins any)")
+    out = np.zeros(nx * ny)
+    for a in range(0, x.size, HIST_CHUNK):
+        xs, ys = x[a:a + HIST_CHUNK], y[a:a + HIST_CHUNK]
+        keep = (xs >= x_edges[0]) & (xs <= x_edges[-1]) & (ys >= y_edges[0]) & (ys <= y_edges[-1])
+        i = np.minimum(((xs[keep] - x_edges[0]) * (nx / (x_edges[-1] - x_edges[0]))).astype(np.intp), nx - 1)
+        j = np.minimum(((ys[keep] - y_edges[0]) * (ny / (y_edges[-1] - y_edges[0]))).astype(np.intp), ny - 1)
+        out += np.bincount(i * ny + j, None if w is None else w[a:a + HIST_CHUNK][keep], minlength=nx * ny)
+    return out.reshape(nx, ny)
+
+
 def boundary_kde_1d(values: np.ndarray, weights: np.ndarray | None, edges: np.ndarray,
                     bandwidth_factor: float = 1.0) -> np.ndarray:
     """Reflection-corrected 1-D KDE of a non-negative variable on the centres of ``edges``.
@@ -527,15 +602,52 @@ def boundary_kde_1d(values: np.ndarray, weights: np.ndarray | None, edges: np.nd
     """
     v = np.asarray(values, float).ravel()
     w = np.ones_like(v) if weights is None else np.asarray(weights, float).ravel()
-    dx = edges[1] - edges[0]
-    hist, _ = np.histogram(v, bins=edges, weights=w)
-    hist = hist / (w.sum() * dx)
-    h = boundary_kde_bandwidth(v, w, edges, bandwidth_factor)
-    return ndimage.gaussian_filter1d(hist, min(h / dx, float(hist.size)), mode="reflect", truncate=4.0)
+    return scaled_boundary_kde(v, w, edges, 1.0, bandwidth_factor)[0]
+
+
+def scaled_boundary_kde(values: np.ndarray, weights: np.ndarray, edges: np.ndarray, scale: float,
+                        bandwidth_factor: float = 1.0) -> tuple[np.ndarray, float]:
+    """:func:`boundary_kde_1d` of ``values / scale``, and its bandwidth (one histogram, one bandwidth).
+
+    Parameters
+    ----------
+    values, weights : ndarray, shape (m,)
+    edges : ndarray, shape (k + 1,)
+        Uniform, starting at 0, in units of ``scale``.
+    scale : float
+    bandwidth_factor : float
+
+    Returns
+    -------
+    P : ndarray, shape (k,)
+    h : float
+        The bandwidth, in units of ``scale``.
+    """
+    dx = float(edges[1] - edges[0])
+    hist = uniform_histogram(values, weights, edges, scale) / (float(np.sum(weights)) * dx)
+    sub = _subsample_for_bandwidth(values.size)
+    h = boundary_kde_bandwidth(values[sub] / scale, weights[sub], edges, bandwidth_factor, kish_ess(weights))
+    return reflected_smooth(hist, h, dx), h
+
+
+def reflected_smooth(density: np.ndarray, h: float, dx: float) -> np.ndarray:
+    """A binned density smoothed by a Gaussian of width ``h``, reflected at both ends (the KDE's last step).
+
+    Parameters
+    ----------
+    density : ndarray, shape (k,)
+        On bins of width ``dx``.
+    h, dx : float
+
+    Returns
+    -------
+    ndarray, shape (k,)
+    """
+    return ndimage.gaussian_filter1d(density, min(h / dx, float(density.size)), mode="reflect", truncate=4.0)
 
 
 def boundary_kde_bandwidth(values: np.ndarray, weights: np.ndarray, edges: np.ndarray,
-                           bandwidth_factor: float = 1.0) -> float:
+                           bandwidth_factor: float = 1.0, n_eff: float | None = None) -> float:
     """The bandwidth :func:`boundary_kde_1d` smooths with, in the units of ``values``.
 
     Scott's rule on the Kish effective sample size (a strided subsample of at most 200 000 values
@@ -547,6 +659,8 @@ def boundary_kde_bandwidth(values: np.ndarray, weights: np.ndarray, edges: np.nd
     edges : ndarray, shape (k + 1,)
         Uniform bin edges.
     bandwidth_factor : float
+    n_eff : float, optional
+        The Kish size of the whole sample, where ``values`` are already its subsample.
 
     Returns
     -------
@@ -555,5 +669,6 @@ def boundary_kde_bandwidth(values: np.ndarray, weights: np.ndarray, edges: np.nd
     v = np.asarray(values, float).ravel()
     w = np.asarray(weights, float).ravel()
     sub = _subsample_for_bandwidth(v.size)
-    h, _ = _bandwidth(v[sub], None, w[sub], min(kish_ess(w), v.size), bandwidth_factor)
+    n_eff = min(kish_ess(w), v.size) if n_eff is None else n_eff
+    h, _ = _bandwidth(v[sub], None, w[sub], n_eff, bandwidth_factor)
     return float(max(h, 0.5 * float(edges[1] - edges[0])))

@@ -24,7 +24,7 @@ What is here:
   the slice point from counter streams, forces, log weights, loads; no tilt), :func:`z_log_weights`
   (the same from draws made by the generator: under a tilt), :func:`z_bin` (pass 2);
 - the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
-- the driver's residual: :func:`force_halves_histogram`;
+- the driver's residual: :func:`force_halves_histogram`; a solution's contact laws: :func:`contact_histogram`;
 - the sampler's statistics: :func:`compiled_twin` pairs each with its compiled pass.
 """
 from __future__ import annotations
@@ -48,7 +48,9 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "compiled_twin", "BLOCKS",
            "grain_statics", "steric_mask", "quartered_angles", "reduce_angles", "normalise_rows", "jackknife_rows",
            "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_fused_candidates", "z_bin",
-           "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram"]
+           "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram",
+           "contact_histogram", "contact_values", "contact_maps",
+           "uniform_histogram", "thin_columns"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -710,32 +712,157 @@ def force_halves_histogram(sample: "GrainSample", n_bins: int, inv_width: float,
     Uniform bins of width 1 / ``inv_width`` from 0; the last column of each row holds the mass
     beyond the grid.  Both halves use the mean force of the whole sample.
     """
+    return contact_histogram(sample, n_bins, inv_width, chunk, halves=True)[0]
+
+
+def thin_columns(weight: np.ndarray, m: int, u: np.ndarray, rows: int) -> np.ndarray:
+    """Columns of ``m`` systematic draws within every row of ``weight`` (:func:`population.thin_columns`).
+
+    Compiled: :func:`_kernels.thin_rows`, one pass a row; numpy: ``rows`` rows at a time by counts and
+    ``np.repeat``.  The same formula (the cumulative sum of w / sum w, in column order) on both.
+
+    Parameters
+    ----------
+    weight : ndarray, shape (n, k)
+    m : int
+    u : ndarray, shape (n,)
+        One uniform on [0, 1) a row.
+    rows : int
+        Rows a numpy chunk.
+
+    Returns
+    -------
+    ndarray of int, shape (n, m)
+    """
+    n, k = weight.shape
+    out = np.empty((n, m), dtype=np.intp)
+    if compiled():
+        _kernels.thin_rows(np.ascontiguousarray(weight, dtype=float), np.ascontiguousarray(u, dtype=float), m, out)
+        return out
+    columns = np.tile(np.arange(k), min(n, rows))
+    for a in range(0, n, rows):  # chunks of rows: no fresh n x k temporaries (page faults cost more)
+        b = min(a + rows, n)
+        w = np.clip(weight[a:b], 0.0, None)
+        total = w.sum(axis=1, keepdims=True)
+        empty = ~(total[:, 0] > 0)
+        if empty.any():
+            w[empty], total[empty] = 1.0, float(k)
+        cw = np.cumsum(w / total, axis=1)
+        cw[:, -1] = 1.0
+        below = np.floor(cw * m - u[a:b, None]) + 1.0   # positions at or below each cumulative sum
+        np.clip(below, 0.0, m, out=below)
+        counts = np.diff(below.astype(np.intp), axis=1, prepend=0)
+        out[a:b] = np.repeat(columns[:(b - a) * k], counts.ravel()).reshape(b - a, m)
+    return out
+
+
+def uniform_histogram(values: np.ndarray, weights: np.ndarray | None, lo: float, hi: float, n_bins: int,
+                      scale: float, chunk: int) -> np.ndarray:
+    """Weighted histogram of ``values / scale`` on ``n_bins`` uniform bins of [lo, hi], shape (n_bins,).
+
+    The last bin holds ``hi``; values outside and NaN are dropped.  Compiled:
+    :func:`_kernels.hist1d` over fixed blocks of the values; numpy: the bin by arithmetic and
+    ``np.bincount``, ``chunk`` values at a time (small temporaries).  One formula for the bin,
+    ``int((v / scale - lo) n_bins / (hi - lo))``, so both paths bin every value alike.
+    """
+    v = np.ascontiguousarray(values, dtype=float).ravel()
+    w = None if weights is None else np.ascontiguousarray(weights, dtype=float).ravel()
+    inv = n_bins / (hi - lo)
+    if compiled():
+        blocks = np.zeros((BLOCKS, n_bins))
+        _kernels.hist1d(v, v if w is None else w, w is None, float(scale), float(lo), float(hi), inv, n_bins, blocks)
+        return blocks.sum(axis=0)
+    out = np.zeros(n_bins)
+    for a in range(0, v.size, chunk):
+        x = v[a:a + chunk] / scale
+        keep = (x >= lo) & (x <= hi)
+        i = ((x[keep] - lo) * inv).astype(np.intp)
+        np.minimum(i, n_bins - 1, out=i)  # the right edge belongs to the last bin
+        out += np.bincount(i, None if w is None else w[a:a + chunk][keep], minlength=n_bins)
+    return out
+
+
+def contact_maps(theta: np.ndarray, c: np.ndarray, d: np.ndarray, quantity: str) -> tuple[np.ndarray, np.ndarray]:
+    """(c, d) of q = t (c + s d) / 2 per contact (arrays of one shape): the force, or |F cos theta|
+    (c and d times |cos theta|: F >= 0 on stable loads)."""
+    if quantity == "F":
+        return c, d
+    if quantity == "Fx":
+        a = np.abs(np.cos(theta))
+        return c * a, d * a
+    raise ValueError(f"unknown contact quantity {quantity!r}; choose 'F' or 'Fx'")
+
+
+def contact_histogram(sample: "GrainSample", n_bins: int, inv_width: float, chunk: int, quantity: str = "F",
+                      halves: bool = False) -> tuple[np.ndarray, float, float, float]:
+    """Weighted histogram of q/<q> over every candidate contact of ``sample``, q the force or |F_x|.
+
+    Uniform bins of width 1 / ``inv_width`` from 0, the last column the mass beyond the grid; each
+    contact carries its candidate's weight.  Compiled: :func:`_kernels.weighted_force_sums` (the
+    mean) and :func:`_kernels.bin_contacts`, two passes over the contacts in fixed grain blocks;
+    numpy: the same two passes ``chunk`` grains at a time.
+
+    Parameters
+    ----------
+    sample : GrainSample
+    n_bins : int
+    inv_width : float
+    chunk : int
+        Grains a numpy chunk.
+    quantity : {"F", "Fx"}
+        The force F = t (c + s d) / 2 or |F cos theta| (c and d times |cos theta|).
+    halves : bool
+        One row for the even and one for the odd grains (the driver's residual), shape (2, n_bins + 1).
+
+    Returns
+    -------
+    hist : ndarray, shape (n_bins + 1,) or (2, n_bins + 1)
+    mean : float
+        <q> over the contacts.
+    sum_w, sum_w2 : float
+        Sums of the contacts' weights and of their squares (the Kish size is sum_w^2 / sum_w2).
+    """
     st, s, t, W = sample.statics, sample.s, sample.t, sample.weight
+    c, d = contact_maps(st.theta, st.c, st.d, quantity)
+    n_rows = 2 if halves else 1
     if compiled():
         sums = np.zeros(BLOCKS)
-        _kernels.weighted_force_sums(s, t, W, st.c, st.d, sums)
+        _kernels.weighted_force_sums(s, t, W, c, d, sums)
         mean = float(sums.sum()) / (4.0 * float(W.sum()))
-        parity = np.broadcast_to((np.arange(sample.n) % 2)[:, None], (sample.n, 4))  # even / odd half
-        blocks = np.zeros((BLOCKS, 2 * (n_bins + 1)))
-        _kernels.bin_contacts(s, t, W, st.c, st.d, parity, 1.0 / mean, inv_width, n_bins, blocks,
-                              np.zeros((BLOCKS, 2)))
-        return blocks.sum(axis=0).reshape(2, n_bins + 1)
+        parity = (np.arange(sample.n) % 2) if halves else np.zeros(sample.n, dtype=np.int64)
+        rows = np.broadcast_to(parity[:, None], (sample.n, 4))  # even / odd half, or one row
+        blocks = np.zeros((BLOCKS, n_rows * (n_bins + 1)))
+        wsums = np.zeros((BLOCKS, 2))
+        _kernels.bin_contacts(s, t, W, c, d, rows, 1.0 / mean, inv_width, n_bins, blocks, wsums)
+        sum_w, sum_w2 = wsums.sum(axis=0)
+        hist = blocks.sum(axis=0).reshape(n_rows, n_bins + 1)
+        return (hist if halves else hist[0]), mean, float(sum_w), float(sum_w2)
     sumF = 0.0
-    for c in range(0, sample.n, chunk):
-        sl = slice(c, c + chunk)
-        G = 0.5 * (st.c[sl].sum(axis=1)[:, None] + s[sl] * st.d[sl].sum(axis=1)[:, None])
+    for a in range(0, sample.n, chunk):
+        sl = slice(a, a + chunk)
+        G = 0.5 * (c[sl].sum(axis=1)[:, None] + s[sl] * d[sl].sum(axis=1)[:, None])
         sumF += float(np.sum(W[sl] * t[sl] * G))
     mean = sumF / (4.0 * float(W.sum()))
-    hist = np.zeros((2, n_bins + 1))
-    for c in range(0, sample.n, chunk):
-        sl = slice(c, c + chunk)
-        F = 0.5 * t[sl][..., None] * (st.c[sl][:, None, :] + s[sl][..., None] * st.d[sl][:, None, :])
+    hist = np.zeros((n_rows, n_bins + 1))
+    for a in range(0, sample.n, chunk):
+        sl = slice(a, a + chunk)
+        F = 0.5 * t[sl][..., None] * (c[sl][:, None, :] + s[sl][..., None] * d[sl][:, None, :])
         ix = np.minimum(F * (inv_width / mean), n_bins).astype(np.intp)
         w = np.broadcast_to(W[sl][..., None], F.shape)
-        parity = (np.arange(sl.start, sl.start + F.shape[0]) % 2)[:, None, None]
-        hist += np.bincount((ix + parity * (n_bins + 1)).ravel(), weights=w.ravel(),
-                            minlength=2 * (n_bins + 1)).reshape(2, n_bins + 1)
-    return hist
+        parity = ((np.arange(sl.start, sl.start + F.shape[0]) % 2) if halves else np.zeros(F.shape[0], int))
+        hist += np.bincount((ix + parity[:, None, None] * (n_bins + 1)).ravel(), weights=w.ravel(),
+                            minlength=n_rows * (n_bins + 1)).reshape(n_rows, n_bins + 1)
+    sum_w, sum_w2 = 4.0 * float(W.sum()), 4.0 * float(np.einsum("ij,ij->", W, W))
+    return (hist if halves else hist[0]), mean, sum_w, sum_w2
+
+
+def contact_values(sample: "GrainSample", index: np.ndarray, quantity: str = "F") -> np.ndarray:
+    """q of the contacts at flat positions ``index`` of :meth:`GrainSample.contacts`' order, as the kernels
+    compute it (t (c + s d) / 2, :func:`contact_maps`), shape (index.size,)."""
+    i, j, b = np.unravel_index(index, (sample.n, sample.k, 4))
+    st = sample.statics
+    c, d = contact_maps(st.theta[i, b], st.c[i, b], st.d[i, b], quantity)
+    return sample.t[i, j] * (0.5 * (c + sample.s[i, j] * d))
 
 
 # -- the sampler's statistics (each numpy pass in edwards_full.sampling.statistics) -------------------

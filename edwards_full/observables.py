@@ -15,15 +15,21 @@ and the rest keep working).
 """
 from __future__ import annotations
 
+import math
+from typing import Callable, Iterator, Sequence
+
 import numpy as np
 
-from .density import boundary_kde_1d, boundary_kde_bandwidth, kish_ess
+from .density import (_dot, _subsample_for_bandwidth, boundary_kde_bandwidth, kish_ess, reflected_smooth,
+                      scaled_boundary_kde, uniform_histogram, uniform_histogram_2d)
+from . import kernels
+from .population import CONTACT_CHUNK, GrainSample
 from .fits import (bessel_moments, bessel_x_law, chicago_law, fit_bessel_x, fit_chicago, fit_powerlaw_low,
                    fit_psi_gaussian, fit_pst, fit_pw, fit_tail, pst_law, pw_law)
 from .transforms import pf_from_px, pf_from_px_normalised, px_from_pf, px_from_pf_normalised
 
 __all__ = [
-    "pdf_f", "pdf_fx", "pdf_w", "pdf_st", "ratio_wx_Fx", "rotated_loads",
+    "pdf_f", "pdf_fx", "pdf_w", "pdf_st", "ratio_wx_Fx", "rotated_loads", "contact_mean",
     "px_from_pf", "pf_from_px", "px_from_pf_normalised", "pf_from_px_normalised",
     "fit_chicago", "fit_tail", "fit_powerlaw_low", "fit_bessel_x", "fit_pw", "fit_pst",
     "fit_psi_gaussian", "chicago_law", "bessel_x_law", "pw_law", "pst_law", "bessel_moments",
@@ -67,17 +73,89 @@ def _pdf_normalised(values: np.ndarray, weights: np.ndarray | None, edges: np.nd
         raise ValueError("values and weights must have the same length")
     if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
         raise ValueError("edges must be uniform and start at 0")
-    mean = float(np.average(v, weights=w))
-    x = v / mean
-    P = boundary_kde_1d(x, w, edges, bandwidth_factor)
-    return P, mean, kish_ess(w), boundary_kde_bandwidth(x, w, edges, bandwidth_factor)
+    mean = float(_dot(v, w) / np.sum(w))
+    P, h = scaled_boundary_kde(v, w, edges, mean, bandwidth_factor)
+    return P, mean, kish_ess(w), h
 
 
-def _hist_normalised(values: np.ndarray, weights: np.ndarray, edges: np.ndarray) -> tuple[np.ndarray, float]:
-    """Weighted density histogram of ``values / <values>`` (mass outside the grid kept in the norm)."""
-    mean = float(np.average(values, weights=weights))
-    hist, _ = np.histogram(values / mean, bins=edges, weights=weights)
-    return hist / (weights.sum() * np.diff(edges)), mean
+def _pdf_of_chunks(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]], edges: np.ndarray,
+                   bandwidth_factor: float = 1.0,
+                   reference_n_eff: float | None = None) -> tuple[np.ndarray, float, float, float]:
+    """:func:`_pdf_normalised` of values given a chunk at a time (``chunks()`` iterates them, twice).
+
+    Two passes, no array of all the values: the weighted mean first, then the histogram of
+    ``values / mean`` and the bandwidth's strided subsample (the same values as the flat
+    function's).  ``edges``: uniform, starting at 0.  ``reference_n_eff``: hold Scott's
+    bandwidth (~ n_eff^(-1/5)) at a sample of that Kish size's, multiplying the factor by
+    (n_eff / reference_n_eff)^(1/5).  No positive weight: NaN density, n_eff 0.
+    """
+    sw = sww = swv = 0.0
+    m = 0
+    for v, w in chunks():
+        swv, sw, sww, m = swv + _dot(v, w), sw + float(w.sum()), sww + _dot(w, w), m + v.size
+    if not sww > 0:
+        return np.full(edges.size - 1, np.nan), float("nan"), 0.0, float("nan")
+    mean = swv / sw
+    n_eff = sw * sw / sww
+    if reference_n_eff is not None:
+        bandwidth_factor *= (n_eff / reference_n_eff) ** 0.2
+    stride = _subsample_for_bandwidth(m).step or 1
+    hist = np.zeros(edges.size - 1)
+    sub_v, sub_w, offset = [], [], 0
+    for v, w in chunks():
+        hist += uniform_histogram(v, w, edges, mean)
+        first = -offset % stride  # the flat values 0, stride, 2 stride, ... of the whole sample
+        sub_v.append(v[first::stride] / mean), sub_w.append(w[first::stride])
+        offset += v.size
+    dx = float(edges[1] - edges[0])
+    h = boundary_kde_bandwidth(np.concatenate(sub_v), np.concatenate(sub_w), edges, bandwidth_factor,
+                               min(n_eff, m))
+    return reflected_smooth(hist / (sw * dx), h, dx), mean, n_eff, h
+
+
+def _contact_pdf(sample, quantity: str, edges: np.ndarray, bandwidth_factor: float = 1.0,
+                 reference_n_eff: float | None = None) -> tuple[np.ndarray, float, float, float]:
+    """:func:`_pdf_normalised` of q / <q> over every candidate contact of ``sample`` (q: F or |F_x|).
+
+    A 4-contact sample bins its contacts in the kernels' two passes
+    (:func:`edwards_full.kernels.contact_histogram`) and takes the bandwidth's strided subsample by
+    index; a coordination mix goes through its contacts block by block (:func:`_pdf_of_chunks`).
+    ``edges``: uniform, from 0.  Returns (P, mean, n_eff, h).
+    """
+    if not isinstance(sample, GrainSample):
+        return _pdf_of_chunks(lambda: sample.contact_chunks(quantity), edges, bandwidth_factor, reference_n_eff)
+    edges = np.asarray(edges, float)
+    if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
+        raise ValueError("edges must be uniform and start at 0")
+    n_bins, dx = edges.size - 1, float(edges[1] - edges[0])
+    hist, mean, sw, sww = kernels.contact_histogram(sample, n_bins, 1.0 / dx, max(1, CONTACT_CHUNK // (4 * sample.k)),
+                                                    quantity)
+    if not sww > 0:
+        return np.full(n_bins, np.nan), float("nan"), 0.0, float("nan")
+    n_eff = sw * sw / sww
+    if reference_n_eff is not None:
+        bandwidth_factor *= (n_eff / reference_n_eff) ** 0.2
+    m = 4 * sample.n * sample.k
+    index = np.arange(*_subsample_for_bandwidth(m).indices(m))
+    v = kernels.contact_values(sample, index, quantity) / mean
+    h = boundary_kde_bandwidth(v, sample.weight.ravel()[index // 4], edges, bandwidth_factor, min(n_eff, m))
+    return reflected_smooth(hist[:n_bins] / (sw * dx), h, dx), mean, n_eff, h
+
+
+def _hist_normalised(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]],
+                     edges: np.ndarray) -> tuple[np.ndarray, float]:
+    """Weighted density histogram of values / <values> given a chunk at a time (``chunks()`` iterates the
+    (values, weights) twice: the mean, then the bins); the mass outside the grid is kept in the norm.
+    ``edges``: any increasing ones (uniform ones are binned by :func:`density.uniform_histogram`)."""
+    sw = swv = 0.0
+    for v, w in chunks():
+        swv, sw = swv + _dot(v, w), sw + float(w.sum())
+    mean = swv / sw
+    hist = np.zeros(edges.size - 1)
+    uniform = np.allclose(np.diff(edges), edges[1] - edges[0])
+    for v, w in chunks():
+        hist += uniform_histogram(v, w, edges, mean) if uniform else np.histogram(v / mean, bins=edges, weights=w)[0]
+    return hist / (sw * np.diff(edges)), mean
 
 
 # ----------------------------------------------------------------------------
@@ -106,8 +184,7 @@ def pdf_f(sample, f_edges: np.ndarray, bandwidth_factor: float = 1.0) -> tuple[n
         Kish effective sample size of the 4 n k contact weights (the four
         contacts of a grain are correlated, so the independent count is lower).
     """
-    F, _, w = sample.contacts()
-    P, mean, n_eff, _ = _pdf_normalised(F, w, f_edges, bandwidth_factor)
+    P, mean, n_eff, _ = _contact_pdf(sample, "F", f_edges, bandwidth_factor)
     return P, mean, n_eff
 
 
@@ -143,13 +220,11 @@ def pdf_f_error(sample, f_edges: np.ndarray, n_grains: int, batches: int = 10,
     rows = []
     for b in range(batches):
         sub = sample.subset(block == b)
-        if sub.n == 0:
+        if sub.n == 0 or not n_eff > 0:
             continue
-        _, _, w = sub.contacts()
-        n_b = float(w.sum() ** 2 / np.sum(w * w)) if np.any(w > 0) else 0.0
-        if not n_b > 0 or not n_eff > 0:
-            continue
-        rows.append(pdf_f(sub, f_edges, bandwidth_factor=(n_b / n_eff) ** 0.2)[0])
+        P, _, n_b, _ = _contact_pdf(sub, "F", f_edges, reference_n_eff=n_eff)
+        if n_b > 0:
+            rows.append(P)
     if len(rows) < 2:
         return np.full(f_edges.size - 1, np.nan)
     return np.std(np.asarray(rows), axis=0, ddof=1) / np.sqrt(len(rows))
@@ -175,8 +250,7 @@ def pdf_fx(sample, fx_edges: np.ndarray, bandwidth_factor: float = 1.0) -> tuple
     n_eff : float
         Kish effective sample size of the contact weights.
     """
-    F, th, w = sample.contacts()
-    P, mean, n_eff, _ = _pdf_normalised(np.abs(F * np.cos(th)), w, fx_edges, bandwidth_factor)
+    P, mean, n_eff, _ = _contact_pdf(sample, "Fx", fx_edges, bandwidth_factor)
     return P, mean, n_eff
 
 
@@ -196,11 +270,38 @@ def rotated_loads(sample, phi: float) -> tuple[np.ndarray, np.ndarray]:
     -------
     wx, wy : ndarray, shape (n, k)
     """
-    F = sample.forces()                                   # (n, k, 4)
-    cx = np.clip(np.cos(sample.theta - phi), 0.0, None)   # (n, 4)
-    cy = np.clip(np.sin(sample.theta - phi), 0.0, None)   # cos(theta - phi - pi/2)
-    # einsum: no (n, k, 4) temporaries, a fixed order of summation over the 4 contacts
-    return np.einsum("nkc,nc->nk", F, cx), np.einsum("nkc,nc->nk", F, cy)
+    if not isinstance(sample, GrainSample):  # a coordination mix: its forces padded to the largest z
+        cx, cy = _axis_cosines(sample.theta, phi)
+        F = sample.forces()
+        return np.einsum("nkc,nc->nk", F, cx), np.einsum("nkc,nc->nk", F, cy)
+    return _loads_on_axes(sample, _axis_sums(sample, phi), slice(None))
+
+
+def _axis_cosines(theta: np.ndarray, phi: float,
+                  trig: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """max(cos(theta - phi), 0) and max(sin(theta - phi), 0) (= cos(theta - phi - pi/2)): a contact's share of the
+    load on the rotated x' and y' axes, shape of ``theta``; ``trig``: (cos theta, sin theta), kept across
+    rotations (the angle-difference formulas then need no transcendental per contact)."""
+    c, s = (np.cos(theta), np.sin(theta)) if trig is None else trig
+    cp, sp = math.cos(phi), math.sin(phi)
+    return np.clip(c * cp + s * sp, 0.0, None), np.clip(s * cp - c * sp, 0.0, None)
+
+
+def _axis_sums(sample, phi: float, trig: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, ...]:
+    """Per grain, (C_x, D_x, C_y, D_y), shape (n,) each: F = t (c + s d) / 2 is linear in the load, so the load on
+    an axis is too, w' = t (C + s D) / 2 with C, D the sums of c, d times the contacts' shares."""
+    st = sample.statics
+    out = []
+    for a in _axis_cosines(st.theta, phi, trig):
+        out += [np.einsum("nc,nc->n", st.c, a), np.einsum("nc,nc->n", st.d, a)]
+    return tuple(out)
+
+
+def _loads_on_axes(sample, sums: tuple[np.ndarray, ...], rows: slice) -> tuple[np.ndarray, np.ndarray]:
+    """w'_x, w'_y of the grains ``rows`` from :func:`_axis_sums`, shape (m, k) each."""
+    Cx, Dx, Cy, Dy = (a[rows, None] for a in sums)
+    s, t = sample.s[rows], sample.t[rows]
+    return 0.5 * t * (Cx + s * Dx), 0.5 * t * (Cy + s * Dy)
 
 
 def pdf_w(sample, rotations: np.ndarray, w_edges: np.ndarray, method: str = "hist",
@@ -229,16 +330,24 @@ def pdf_w(sample, rotations: np.ndarray, w_edges: np.ndarray, method: str = "his
         raise ValueError(f"unknown method {method!r}; choose 'hist' or 'kde'")
     rotations = np.atleast_1d(np.asarray(rotations, float))
     w_edges = np.asarray(w_edges, float)
-    wt = np.concatenate([sample.weight.ravel(), sample.weight.ravel()])
     out = np.empty((rotations.size, w_edges.size - 1))
     means = np.empty(rotations.size)
+    W = sample.weight
+    trig = (np.cos(sample.theta), np.sin(sample.theta)) if isinstance(sample, GrainSample) else None
     for i, phi in enumerate(rotations):  # a handful of rotations; vectorised over grains
-        wx, wy = rotated_loads(sample, phi)
-        vals = np.concatenate([wx.ravel(), wy.ravel()])
-        if method == "hist":
-            out[i], means[i] = _hist_normalised(vals, wt, w_edges)
+        if method == "hist" and trig is not None:  # blocks of grains: small temporaries
+            sums, step = _axis_sums(sample, phi, trig), max(1, CONTACT_CHUNK // sample.k)
+            blocks = [slice(a, a + step) for a in range(0, sample.n, step)]
+            out[i], means[i] = _hist_normalised(
+                lambda: ((v.ravel(), W[b].ravel()) for b in blocks for v in _loads_on_axes(sample, sums, b)), w_edges)
+        elif method == "hist":
+            wx, wy = rotated_loads(sample, phi)
+            out[i], means[i] = _hist_normalised(lambda: ((v.ravel(), W.ravel()) for v in (wx, wy)), w_edges)
         else:
-            out[i], means[i], _, _ = _pdf_normalised(vals, wt, w_edges, bandwidth_factor)
+            wx, wy = rotated_loads(sample, phi)
+            wt = np.concatenate([sample.weight.ravel(), sample.weight.ravel()])
+            out[i], means[i], _, _ = _pdf_normalised(np.concatenate([wx.ravel(), wy.ravel()]), wt, w_edges,
+                                                     bandwidth_factor)
     return out, means
 
 
@@ -249,8 +358,9 @@ def pdf_st(sample, s_edges: np.ndarray, t_edges: np.ndarray) -> np.ndarray:
     ----------
     sample : GrainSample
     s_edges : ndarray, shape (n_s + 1,)
+        Uniform.
     t_edges : ndarray, shape (n_t + 1,)
-        Edges in t / <t>.
+        Uniform edges in t / <t>.
 
     Returns
     -------
@@ -260,7 +370,7 @@ def pdf_st(sample, s_edges: np.ndarray, t_edges: np.ndarray) -> np.ndarray:
     """
     s, t, w = sample.s.ravel(), sample.t.ravel(), sample.weight.ravel()
     tn = t / np.average(t, weights=w)
-    H, _, _ = np.histogram2d(s, tn, bins=[s_edges, t_edges], weights=w)
+    H = uniform_histogram_2d(s, tn, w, s_edges, t_edges)
     return H / (w.sum() * np.diff(s_edges)[:, None] * np.diff(t_edges)[None, :])
 
 
@@ -279,5 +389,27 @@ def ratio_wx_Fx(sample) -> float:
     -------
     float
     """
-    F, th, w = sample.contacts()
-    return float(np.average(sample.w_x, weights=sample.weight) / np.average(np.abs(F * np.cos(th)), weights=w))
+    return float(np.average(sample.w_x, weights=sample.weight) / contact_mean(sample, "Fx"))
+
+
+def contact_mean(sample, quantity: str = "F") -> float:
+    """The contact-weighted mean of ``quantity`` (:meth:`GrainSample.contact_chunks`: F, Fx or F_over_t).
+
+    Parameters
+    ----------
+    sample : GrainSample
+    quantity : {"F", "Fx", "F_over_t"}
+
+    Returns
+    -------
+    float
+    """
+    if isinstance(sample, GrainSample):  # q summed over a candidate's 4 contacts: t (sum c + s sum d) / 2
+        st = sample.statics
+        c, d = kernels.contact_maps(st.theta, st.c, st.d, "Fx" if quantity == "Fx" else "F")
+        G = 0.5 * (c.sum(axis=1)[:, None] + sample.s * d.sum(axis=1)[:, None])
+        if quantity != "F_over_t":
+            G *= sample.t
+        return float(np.einsum("nk,nk->", sample.weight, G) / (4.0 * float(sample.weight.sum())))
+    sums = np.array([(_dot(v, w), w.sum()) for v, w in sample.contact_chunks(quantity)]).sum(axis=0)
+    return float(sums[0] / sums[1])

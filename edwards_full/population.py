@@ -8,13 +8,15 @@ and ``k`` candidate loads (s, t) with weights normalised *within the grain*
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Iterator
 
 import numpy as np
 
+from . import kernels
 from .statics import GrainStatics
 from .weights import jackknife_weights, normalise_log_weights  # noqa: F401  (their home was here)
 
-__all__ = ["GrainSample", "systematic_resample", "normalise_log_weights", "jackknife_weights"]
+__all__ = ["GrainSample", "systematic_resample", "thin_columns", "normalise_log_weights", "jackknife_weights"]
 
 
 def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -35,6 +37,38 @@ def systematic_resample(weights: np.ndarray, rng: np.random.Generator) -> np.nda
     cw = np.cumsum(weights, axis=1)
     cw[:, -1] = 1.0
     return np.minimum((cw < u[:, None]).sum(axis=1), weights.shape[1] - 1)
+
+
+def thin_columns(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
+    """Columns of ``m`` systematic draws within every row of ``weight`` (negatives clipped), shape (n, m).
+
+    Row r draws the positions (u_r + i) / m, i < m, u_r uniform on [0, 1), on the cumulative sum of
+    its normalised weights; column j takes those in (cw_{j-1}, cw_j].  The number of positions at or
+    below c is min(floor(m c - u) + 1, m) (at least 0), so each column's count is a difference of two
+    of them (:func:`edwards_full.kernels.thin_columns`: compiled, or by ``np.repeat``): linear in n k
+    (a search of the n m positions among the n k sums took ten times as long at 10^6 x 32).  A row
+    of no positive weight draws uniformly.
+
+    Parameters
+    ----------
+    weight : ndarray, shape (n, k)
+    m : int
+    rng : numpy.random.Generator
+        n uniforms, one per row.
+
+    Returns
+    -------
+    ndarray of int, shape (n, m)
+        Non-decreasing along each row.
+    """
+    return kernels.thin_columns(weight, m, rng.random(weight.shape[0]), _THIN_ROWS)
+
+
+#: contacts a block of :meth:`GrainSample.contact_chunks` (and of the z-samples')
+CONTACT_CHUNK = 1 << 20
+
+#: rows of :func:`thin_columns` a chunk
+_THIN_ROWS = 1 << 15
 
 
 @dataclass
@@ -123,6 +157,34 @@ class GrainSample:
         w = np.broadcast_to(self.weight[:, :, None], F.shape)
         return F.ravel(), theta.ravel(), w.ravel()
 
+    def contact_chunks(self, quantity: str = "F") -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Every candidate contact's ``quantity`` and weight, a block of grains at a time.
+
+        The blocks, joined, are :meth:`contacts`' order; each holds about :data:`CONTACT_CHUNK`
+        contacts, so a pass over 10^8 of them makes no array of that size (fresh memory is
+        the cost of a pass here, not its arithmetic).
+
+        Parameters
+        ----------
+        quantity : {"F", "Fx", "F_over_t"}
+            The force, its x component's magnitude |F cos theta|, or F / t (the force at t = 1).
+
+        Yields
+        ------
+        values, weights : ndarray, shape (4 m k,)
+            For the next m grains.
+        """
+        step = max(1, CONTACT_CHUNK // (4 * self.k))
+        for a in range(0, self.n, step):
+            sl = slice(a, a + step)
+            t = self.t[sl]
+            F = self.statics.subset(sl).forces(self.s[sl], np.ones_like(t) if quantity == "F_over_t" else t)
+            if quantity == "Fx":
+                F = np.abs(F * np.cos(self.theta[sl])[:, None, :])
+            elif quantity not in ("F", "F_over_t"):
+                raise ValueError(f"unknown contact quantity {quantity!r}")
+            yield F.ravel(), np.repeat(self.weight[sl].ravel(), 4)
+
     def contact_t(self) -> np.ndarray:
         """t of each contact's candidate, aligned with :meth:`contacts`, shape (4 n k,)."""
         return np.repeat(self.t.ravel(), 4)
@@ -157,15 +219,7 @@ class GrainSample:
         """
         if self.k <= m:
             return self
-        w = np.clip(self.weight, 0.0, None)
-        w /= w.sum(axis=1, keepdims=True)
-        cw = np.cumsum(w, axis=1)
-        cw[:, -1] = 1.0
-        rows = np.arange(self.n)
-        flat = (cw + rows[:, None]).ravel()  # row r's CDF spans (r, r + 1]: one searchsorted for all
-        pos = rows[:, None] + (rng.random((self.n, 1)) + np.arange(m)[None, :]) / m
-        j = np.searchsorted(flat, pos.ravel(), side="left").reshape(self.n, m) - rows[:, None] * self.k
-        j = np.clip(j, 0, self.k - 1)
+        j = thin_columns(self.weight, m, rng)
         return GrainSample(self.statics, np.take_along_axis(self.s, j, 1), np.take_along_axis(self.t, j, 1),
                            np.full((self.n, m), 1.0 / m))
 

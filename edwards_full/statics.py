@@ -176,7 +176,7 @@ def conditional_force_pdf(statics: GrainStatics, s_grid: np.ndarray, f_edges: np
     statics : GrainStatics
     s_grid : ndarray, shape (m,)
     f_edges : ndarray, shape (k + 1,)
-        Bin edges in F (force units at t = 1).
+        Uniform bin edges in F (force units at t = 1).
     weights : ndarray, shape (n,), optional
 
     Returns
@@ -186,6 +186,8 @@ def conditional_force_pdf(statics: GrainStatics, s_grid: np.ndarray, f_edges: np
     mean_F : ndarray, shape (m,)
         <F> at t = 1 given s.
     """
+    from .density import uniform_histogram
+
     w = np.ones(statics.n) if weights is None else np.asarray(weights, float)
     pdf = np.zeros((len(s_grid), len(f_edges) - 1))
     mean_F = np.full(len(s_grid), np.nan)
@@ -195,7 +197,7 @@ def conditional_force_pdf(statics: GrainStatics, s_grid: np.ndarray, f_edges: np
             continue
         F = 0.5 * (statics.c[ok] + s * statics.d[ok])
         ww = np.repeat(w[ok], 4)
-        hist, _ = np.histogram(F.ravel(), bins=f_edges, weights=ww, density=True)
-        pdf[i] = hist
+        hist = uniform_histogram(F, ww, f_edges)
+        pdf[i] = hist / (hist.sum() * np.diff(f_edges))  # np.histogram's density=True
         mean_F[i] = np.average(F.ravel(), weights=ww)
     return pdf, mean_F

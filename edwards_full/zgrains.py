@@ -17,10 +17,12 @@ fewer than the most contacts with zero forces (angle 0), which leaves every sum 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Iterator
 
 import numpy as np
 
 from .cone import ConeGrains, load_matrix, solve_cones
+from .population import CONTACT_CHUNK, thin_columns
 from .statics import GrainStatics, solve_grains
 
 __all__ = ["ZGrains", "ZBlock", "ZSample", "thin_columns"]
@@ -166,23 +168,6 @@ class ZBlock:
                       np.full(j.shape, 1.0 / j.shape[1]), self.ess)
 
 
-def thin_columns(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.ndarray:
-    """Columns of ``m`` systematic draws per row from the weights (negatives clipped), shape (n, m).
-
-    The construction of :meth:`edwards_full.population.GrainSample.thin`.
-    """
-    n, k = weight.shape
-    w = np.clip(weight, 0.0, None)
-    w /= w.sum(axis=1, keepdims=True)
-    cw = np.cumsum(w, axis=1)
-    cw[:, -1] = 1.0
-    rows = np.arange(n)
-    flat = (cw + rows[:, None]).ravel()
-    pos = rows[:, None] + (rng.random((n, 1)) + np.arange(m)[None, :]) / m
-    j = np.searchsorted(flat, pos.ravel(), side="left").reshape(n, m) - rows[:, None] * k
-    return np.clip(j, 0, k - 1)
-
-
 @dataclass
 class ZSample:
     """A weighted population of a coordination mix: one :class:`ZBlock` per z.
@@ -290,6 +275,25 @@ class ZSample:
             th.append(np.broadcast_to(b.cones.theta[:, None, :], f.shape).ravel())
             w.append(np.broadcast_to(b.weight[:, :, None], f.shape).ravel())
         return np.concatenate(F), np.concatenate(th), np.concatenate(w)
+
+    def contact_chunks(self, quantity: str = "F") -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        """Every real contact's ``quantity`` and weight, a block of grains at a time, in :meth:`contacts`' order
+        (:meth:`edwards_full.population.GrainSample.contact_chunks`)."""
+        if quantity not in ("F", "Fx", "F_over_t"):
+            raise ValueError(f"unknown contact quantity {quantity!r}")
+        t = self.t if quantity == "F_over_t" else None
+        o = 0
+        for b in self.blocks:
+            step = max(1, CONTACT_CHUNK // (b.z * self.k))
+            for c in range(0, b.n, step):
+                sl = slice(c, min(c + step, b.n))
+                F = b.forces(sl)
+                if quantity == "Fx":
+                    F = np.abs(F * np.cos(b.cones.theta[sl])[:, None, :])
+                elif t is not None:
+                    F /= t[o + sl.start:o + sl.stop, :, None]
+                yield F.ravel(), np.repeat(b.weight[sl].ravel(), b.z)
+            o += b.n
 
     def contact_t(self) -> np.ndarray:
         """t of each contact's candidate, aligned with :meth:`contacts`."""

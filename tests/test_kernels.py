@@ -280,3 +280,79 @@ def test_full_z_kernels_match_the_numpy_path(name, monkeypatch):
             assert a[2][key] == pytest.approx(b[2][key], rel=1e-10, abs=1e-14)
     for z, m in b[0].u_moments.items():
         assert a[0].u_moments[z] == pytest.approx(m, rel=1e-12)
+
+
+def _contact_sample(n=3000, k=8, seed=4):
+    from edwards_full.population import GrainSample
+
+    rng = np.random.default_rng(seed)
+    st = solve_grains(sample_fabric(Scene().fabric, n, rng))
+    s = st.s_lo[:, None] + rng.random((n, k)) * (st.s_hi - st.s_lo)[:, None]
+    w = rng.gamma(0.7, size=(n, k))
+    return GrainSample(st, s, rng.exponential(size=(n, k)), w / w.sum(axis=1, keepdims=True))
+
+
+@pytest.mark.parametrize("quantity", ["F", "Fx"])
+def test_contact_histogram_compiled_matches_numpy_and_np_histogram(quantity, monkeypatch):
+    from edwards_full import kernels
+
+    g = _contact_sample()
+    out = {}
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        out[enabled] = kernels.contact_histogram(g, 40, 10.0, 500, quantity)
+    np.testing.assert_allclose(out[True][0], out[False][0], rtol=1e-12, atol=1e-15)
+    assert out[True][1:] == pytest.approx(out[False][1:], rel=1e-12)
+    # against the contacts themselves: np.histogram of q/<q> (the last column: the mass beyond 4)
+    F, th, w = g.contacts()
+    q = F if quantity == "F" else np.abs(F * np.cos(th))
+    mean = np.average(q, weights=w)
+    assert out[True][1] == pytest.approx(mean, rel=1e-12)
+    ref, _ = np.histogram(q / mean, bins=np.linspace(0.0, 4.0, 41), weights=w)
+    np.testing.assert_allclose(out[True][0][:40], ref, rtol=1e-9, atol=1e-12)
+    assert out[True][0][40] == pytest.approx(w[q / mean >= 4.0].sum(), rel=1e-9)
+    assert out[True][2] == pytest.approx(w.sum(), rel=1e-12)
+    assert out[True][3] == pytest.approx(np.sum(w * w), rel=1e-12)
+
+
+def test_uniform_histogram_compiled_matches_numpy_and_np_histogram(monkeypatch):
+    from edwards_full import kernels
+
+    rng = np.random.default_rng(6)
+    x = np.concatenate([rng.exponential(size=20_000), [-0.5, 3.0, 7.5, np.nan]])  # 3.0: the right edge
+    w = rng.random(x.size)
+    out = {}
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        out[enabled] = (kernels.uniform_histogram(x, w, 0.0, 3.0, 30, 1.0, 4096),
+                        kernels.uniform_histogram(x, None, 0.0, 3.0, 30, 1.0, 4096))
+    ref_w, _ = np.histogram(x[np.isfinite(x)], bins=np.linspace(0.0, 3.0, 31), weights=w[np.isfinite(x)])
+    ref_c, _ = np.histogram(x[np.isfinite(x)], bins=np.linspace(0.0, 3.0, 31))
+    for enabled in (True, False):
+        np.testing.assert_allclose(out[enabled][0], ref_w, rtol=1e-12)
+        np.testing.assert_array_equal(out[enabled][1], ref_c)
+
+
+def test_thinning_compiled_is_numpy_and_systematic(monkeypatch):
+    from edwards_full import kernels
+
+    rng = np.random.default_rng(7)
+    W = rng.gamma(0.5, size=(4000, 32))
+    W[::7, 3:9] = 0.0
+    W[5] = 0.0                      # no positive weight: uniform
+    W[10, :4] = -0.01               # negative jackknife weights: clipped
+    u = rng.random(W.shape[0])
+    out = {}
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        out[enabled] = kernels.thin_columns(W, 8, u, 1000)
+    np.testing.assert_array_equal(out[True], out[False])
+    j = out[True]
+    assert np.all(np.diff(j, axis=1) >= 0) and j.min() >= 0 and j.max() <= 31
+    # systematic: each column is drawn floor or ceil of m w_j times; the uniform row spreads evenly
+    w = np.clip(W, 0.0, None)
+    w[5] = 1.0
+    expected = 8 * w / w.sum(axis=1, keepdims=True)
+    counts = np.stack([np.bincount(r, minlength=32) for r in j])
+    assert np.all(counts >= np.floor(expected - 1e-9)) and np.all(counts <= np.ceil(expected + 1e-9))
+    assert np.all(counts[10, :4] == 0)

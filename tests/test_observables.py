@@ -400,3 +400,23 @@ def test_frozen_sample_keeps_forces_and_contacts_read_only():
         fz.t[0, 0] = 1.0
     g.t[0, 0] = 5.0  # the original stays writable and independent of the copy
     assert fz.t[0, 0] != 5.0
+
+
+def test_contact_laws_by_kernels_and_by_chunks_equal_the_flat_kde():
+    """pdf_f / pdf_fx bin the contacts in the kernels' passes (4-contact samples) or chunk by chunk (a
+    mix); both must be the flat KDE of the contacts (only the order of the sums differs: 1e-9 covers
+    it, a value binned one bin off or a wrong mean moves P by percents)."""
+    rng = np.random.default_rng(12)
+    g = _grain_sample(20_000, rng, k=4)
+    F, th, w = g.contacts()
+    edges = np.linspace(0.0, 8.0, 81)
+    for q, fn, quantity in ((F, ob.pdf_f, "F"), (np.abs(F * np.cos(th)), ob.pdf_fx, "Fx")):
+        P_flat, mean, n_eff, h = ob._pdf_normalised(q, w, edges)
+        P, mean_k, n_eff_k = fn(g, edges)
+        P_c, mean_c, n_eff_c, h_c = ob._pdf_of_chunks(lambda: g.contact_chunks(quantity), edges)
+        for a in (P, P_c):
+            np.testing.assert_allclose(a, P_flat, rtol=1e-9, atol=1e-12)
+        assert (mean_k, mean_c) == pytest.approx((mean, mean), rel=1e-12)
+        assert (n_eff_k, n_eff_c) == pytest.approx((n_eff, n_eff), rel=1e-12)
+        assert h_c == pytest.approx(h, rel=1e-12)
+    assert ob.contact_mean(g, "F_over_t") == pytest.approx(np.average(F / g.contact_t(), weights=w), rel=1e-12)
