@@ -466,15 +466,18 @@ def _local_linear_kernel(m: int, n_x: int, dx: float, h: float) -> np.ndarray:
     ndarray, shape (m, n_x)
         Row i maps bin masses' densities to the estimate at centre i.
     """
-    from scipy.stats import norm
+    from scipy.special import ndtr  # scipy.stats.norm's cdf, without importing scipy.stats (0.6 s)
+
+    def pdf(v):  # scipy.stats.norm.pdf's formula
+        return np.exp(-v ** 2 / 2.0) / np.sqrt(2 * np.pi)
 
     x = (np.arange(m) + 0.5)[:, None] * dx
     u = (np.arange(n_x) + 0.5)[None, :] * dx
     p = x / h
-    a0, a1 = norm.cdf(p), -norm.pdf(p)
-    a2 = a0 - p * norm.pdf(p)
+    a0, a1 = ndtr(p), -pdf(p)
+    a2 = a0 - p * pdf(p)
     z = (x - u) / h
-    K = (a2 - a1 * z) * norm.pdf(z) / (a0 * a2 - a1 ** 2) / h
+    K = (a2 - a1 * z) * pdf(z) / (a0 * a2 - a1 ** 2) / h
     return K * dx
 
 
