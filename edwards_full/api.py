@@ -185,7 +185,7 @@ def force_tail_share(sample, q: float = 0.001, max_contacts: int = 2_000_000) ->
     On a strided subset of at most ``max_contacts`` contacts' grains (a diagnostic: the pooled
     sample of a full solve holds 10^8 contacts).
     """
-    step = max(1, -(-sample.n * sample.k * 4 // max_contacts))
+    step = _tail_share_step(sample.n * sample.k * 4, max_contacts)
     sub = sample if step == 1 else sample.subset(slice(0, sample.n, step))
     F, _, w = sub.contacts()
     total_w, total = float(np.sum(w)), float(np.sum(w * F))
@@ -202,6 +202,11 @@ def force_tail_share(sample, q: float = 0.001, max_contacts: int = 2_000_000) ->
     return float(np.sum(w[top] * F[top]) / total) if total > 0 else 0.0
 
 
+def _tail_share_step(n_contacts: int, max_contacts: int = 2_000_000) -> int:
+    """The grain stride of :func:`force_tail_share`'s subset: at most ``max_contacts`` contacts."""
+    return max(1, -(-n_contacts // max_contacts))
+
+
 NOISE_FLOOR_LIMIT = 0.05  # L1 of P_f; above it the law is not resolved (about 1 500 grains on the paper's scene)
 
 
@@ -209,17 +214,17 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
     """Failure modes that a converged-looking run can hide: say so loudly, keep the result."""
     import warnings
 
-    s = result.pooled
-    if s is None or result.status in ("failed", "interrupted"):  # stopped early: its status says so
+    if result.last is None or result.status in ("failed", "interrupted"):  # stopped early: its status says so
         return
-    mx, my = s.mean_loads()
+    mx, my = result.pooled_mean_loads()
     tx, ty = scene.stress.w_x, scene.stress.w_y
     off_ratio = abs((mx / my) / (tx / ty) - 1.0)
     off_scale = abs((mx + my) / (tx + ty) - 1.0)
     # a miss is more than 1 % and more than 4 standard errors of the grains' mean loads (n = the
     # solver's grains: the pooled iterations share them), so small populations are not flagged for noise
     # the grains' spread from at most 2^17 evenly strided grain rows (a tolerance needs no more)
-    sub = s.subset(slice(0, s.n, max(1, s.n >> 17)))
+    n_pooled = sum(g.n for g in result.samples) if result.samples else result.last.n
+    sub = result.pooled_subset(max(1, n_pooled >> 17))
     gx = np.sum(sub.weight * sub.w_x, axis=1)
     gy = np.sum(sub.weight * sub.w_y, axis=1)
     n = solver.config.n_grains
@@ -240,7 +245,7 @@ def _check_result(result: DriverResult, scene: Scene, solver) -> None:
         result.converged = False
         result.status = "stress-target-missed"
         result.message = msg
-    share = force_tail_share(s)
+    share = force_tail_share(result.pooled_subset(_tail_share_step(n_pooled * result.last.k * 4)))
     if share > TAIL_SHARE_LIMIT:
         msg = (f"the top 0.1 % of contacts carry {share:.1%} of the force (an exponential tail carries about "
                f"0.4 %, healthy solutions at most 1.6 %): the force tail has run away, so P_f may look converged "

@@ -143,7 +143,10 @@ class _Observed:
     def __init__(self, sol: "Solution") -> None:
         self.sol, self.res, self.scene, self.config = sol, sol.result, sol.scene, sol.config
         rng = np.random.default_rng(np.random.SeedSequence([sol.seed, THIN]))
-        self.sample = self.res.pooled.thin(THIN, rng)
+        # thinned iteration by iteration, then pooled: the rows and draws of pooled.thin, without the
+        # pool of every candidate (rng draws one uniform a row, in row order)
+        parts = [g.thin(THIN, rng) for g in (self.res.samples or [self.res.last])]
+        self.sample = type(parts[0]).concatenate(parts) if len(parts) > 1 else parts[0]
 
     @cached_property
     def pdf_f(self):  # (P_f, <F>, n_eff of the contacts)
@@ -217,6 +220,8 @@ def _fabric(o: _Observed) -> dict[str, xr.Variable]:
 
 def _coordination(o: _Observed) -> dict[str, xr.Variable]:
     """Per-z outputs, where the solver has them (:meth:`edwards_full.solver.Solver.per_z_outputs`)."""
+    if not hasattr(o.sample, "zs"):  # a four-contact sample: no coordination group
+        return {}
     per = o.sol.solver.per_z_outputs(o.res.pooled)
     if per is None:
         return {}

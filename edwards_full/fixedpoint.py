@@ -36,6 +36,7 @@ from __future__ import annotations
 import time
 import warnings
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Callable
 
 import numpy as np
@@ -108,9 +109,12 @@ class DriverResult:
     ----------
     state : Any
         The solver's last state (its law).
+    last : GrainSample
+        The last iteration's grains.
     pooled : GrainSample
-        Grains of the iterations after convergence, pooled (or the last
-        iteration's, if the run stopped early).
+        Grains of the iterations after convergence (``samples``), pooled on first use (or the last
+        iteration's, if the run stopped early); :meth:`pooled_subset` and :meth:`pooled_mean_loads`
+        answer without pooling them.
     history : dict of list
         Per iteration: ``residual``, ``residual_lag``, ``noise_floor``, ``ess``,
         ``ess_global``, ``lambda_x``, ``lambda_y``, ``mean_w_x``, ``mean_w_y``,
@@ -125,7 +129,7 @@ class DriverResult:
     """
 
     state: Any
-    pooled: GrainSample | None
+    last: GrainSample | None
     history: dict[str, list]
     converged: bool
     converged_at: int | None
@@ -133,6 +137,30 @@ class DriverResult:
     message: str
     contraction: float = float("nan")
     samples: list[GrainSample] = field(default_factory=list, repr=False)
+
+    @cached_property
+    def pooled(self) -> GrainSample | None:
+        # made on first use: 4 x 250 000 x 32 candidates are 800 MB of fresh memory (0.6 s) that a
+        # solution's outputs, thinned per iteration, never need
+        return type(self.samples[0]).concatenate(self.samples) if self.samples else self.last
+
+    def pooled_subset(self, step: int) -> GrainSample | None:
+        """Rows 0, ``step``, 2 ``step``, ... of :attr:`pooled` (per iteration, then joined)."""
+        if not self.samples or "pooled" in self.__dict__:
+            return None if self.pooled is None else self.pooled.subset(slice(0, self.pooled.n, step))
+        parts, offset = [], 0
+        for g in self.samples:
+            parts.append(g.subset(slice(-offset % step, g.n, step)))
+            offset += g.n
+        return type(parts[0]).concatenate(parts)
+
+    def pooled_mean_loads(self) -> tuple[float, float]:
+        """:meth:`GrainSample.mean_loads` of :attr:`pooled` (every grain counts once)."""
+        if not self.samples or "pooled" in self.__dict__:
+            return self.pooled.mean_loads()
+        n = np.array([g.n for g in self.samples], float)
+        loads = np.array([g.mean_loads() for g in self.samples])
+        return float(n @ loads[:, 0] / n.sum()), float(n @ loads[:, 1] / n.sum())
 
 
 class FixedPointDriver:
@@ -292,8 +320,7 @@ class FixedPointDriver:
                            f"lag residual {hist['residual_lag'][-1]:.4g}, noise floor {fl:.4g} "
                            f"(need <= {cfg.tol} x floor)")
                 warnings.warn(message, NonConvergenceWarning, stacklevel=2)
-        pooled = type(samples[0]).concatenate(samples) if samples else sample  # GrainSample or ZSample
-        return DriverResult(state, pooled, hist, converged_at is not None and status == "converged",
+        return DriverResult(state, sample, hist, converged_at is not None and status == "converged",
                             converged_at, status, message, _contraction(hist), samples)
 
 
