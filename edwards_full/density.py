@@ -217,7 +217,7 @@ def _bandwidth(x: np.ndarray, th: np.ndarray | None, w: np.ndarray, n_eff: float
     def robust_sd(v):
         mean = np.average(v, weights=w)
         sd = np.sqrt(np.average((v - mean) ** 2, weights=w))
-        order = np.argsort(v)
+        order = kernels.sort_order(v, float(v.min()), float(v.max()))  # one bucket pass: argsort's order
         cw = np.cumsum(w[order]) / w.sum()
         q25, q75 = np.interp([0.25, 0.75], cw, v[order])
         iqr = (q75 - q25) / 1.349

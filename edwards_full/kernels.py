@@ -220,7 +220,7 @@ def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
     contacts drawn twice).
     """
     x = np.ascontiguousarray(x, dtype=float)
-    if compiled() and x.size > 1:
+    if compiled() and x.size > 1 and hi > lo and np.isfinite(hi - lo):  # else (one value, NaN) argsort's
         order = np.empty(x.size, dtype=np.intp)
         _kernels.sort_order(x, float(lo), float(hi), order, np.empty(x.size + 1, dtype=np.int64))
         return order
