@@ -13,6 +13,7 @@ where convergence was declared, seconds per iteration, and the final
 residual and noise floor; and the full / msa-1 ratio measured in this run.
 Speed is measured here, never asserted in tests.
 
+And the seconds to build the solution's outputs (``Solution.dataset``: every variable its file holds).
 Beside the wall seconds, the process's CPU seconds (every thread, numba's included): on a shared
 machine wall time moves with the others' load, CPU time much less.  And the fixed point: each
 solution held against ``--baseline`` (``data/fixed_point_baseline.json``, written by
@@ -49,7 +50,10 @@ def convergence_row(sol, total: float, cpu: float) -> dict:
     with the pooled iterations, the final residual and floor, and its fixed-point record."""
     h = sol.result.history
     it = sol.result.converged_at if sol.result.converged_at is not None else len(h["wall_time"]) - 1
-    return {"converged": bool(sol.converged), "iterations": int(it + 1),
+    t0 = time.perf_counter()
+    sol.dataset  # every output of the solution file (what `solve --out` writes), timed apart from the solve
+    outputs = time.perf_counter() - t0
+    return {"converged": bool(sol.converged), "iterations": int(it + 1), "seconds_outputs": outputs,
             "seconds_to_convergence": float(h["wall_time"][it]),
             "seconds_total_with_pooling": total, "cpu_seconds_total_with_pooling": cpu,
             "final_residual": float(h["residual"][it]), "noise_floor": float(h["noise_floor"][it]),
