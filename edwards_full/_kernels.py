@@ -302,12 +302,14 @@ def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out
 
 
 @_serial
-def sort_order(x, lo, hi, order_out, count):  # pragma: no cover - compiled
+def sort_order(x, lo, hi, order_out, count, max_bucket):  # pragma: no cover - compiled
     """The order that sorts ``x`` (all within [lo, hi]) ascending, by one bucket pass: ``order_out`` (m,).
 
     One bucket per value (``count`` (m + 1,) int64 scratch), then an insertion sort within each
     bucket (about one element): O(m) against argsort's O(m log m).  Equal values keep their input
-    order; for distinct values the order is the only one, argsort's.
+    order; for distinct values the order is the only one, argsort's.  False, with nothing sorted,
+    where a bucket holds more than ``max_bucket`` values (a law whose far tail stretches [lo, hi]:
+    the insertion sorts would cost O(m^2)); True otherwise.
     """
     m = x.size
     scale = m / (hi - lo)
@@ -316,6 +318,8 @@ def sort_order(x, lo, hi, order_out, count):  # pragma: no cover - compiled
         b = int((x[i] - lo) * scale)
         b = min(max(b, 0), m - 1)
         count[b + 1] += 1
+        if count[b + 1] > max_bucket:
+            return False
     for b in range(m):
         count[b + 1] += count[b]
     for i in range(m):
@@ -336,6 +340,7 @@ def sort_order(x, lo, hi, order_out, count):  # pragma: no cover - compiled
                 q -= 1
             order_out[q + 1] = v
         start = end
+    return True
 
 
 @_jit

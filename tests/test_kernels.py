@@ -356,3 +356,20 @@ def test_thinning_compiled_is_numpy_and_systematic(monkeypatch):
     counts = np.stack([np.bincount(r, minlength=32) for r in j])
     assert np.all(counts >= np.floor(expected - 1e-9)) and np.all(counts <= np.ceil(expected + 1e-9))
     assert np.all(counts[10, :4] == 0)
+
+
+@pytest.mark.parametrize("tail", [False, True])
+def test_sort_order_is_argsorts_with_and_without_a_runaway_tail(tail, monkeypatch):
+    """The bucket pass sorts as argsort does; a far outlier crowds every value into a few buckets, where
+    it must hand over to argsort (its insertion sorts would be quadratic) and still sort."""
+    from edwards_full import kernels
+
+    monkeypatch.setattr(_kernels, "ENABLED", True)
+    x = np.random.default_rng(8).exponential(size=50_000)
+    if tail:
+        x[17] = 1e9
+    order = kernels.sort_order(x, float(x.min()), float(x.max()))
+    np.testing.assert_array_equal(order, np.argsort(x))
+    count = np.empty(x.size + 1, dtype=np.int64)
+    assert _kernels.sort_order(x, float(x.min()), float(x.max()), np.empty(x.size, dtype=np.intp), count,
+                               kernels.SORT_MAX_BUCKET) is (not tail)
