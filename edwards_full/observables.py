@@ -20,12 +20,12 @@ from typing import Callable, Iterator, Sequence
 
 import numpy as np
 
+from . import kernels
 from .density import (_dot, _subsample_for_bandwidth, boundary_kde_bandwidth, kish_ess, reflected_smooth,
                       scaled_boundary_kde, uniform_histogram, uniform_histogram_2d)
-from . import kernels
-from .population import CONTACT_CHUNK, GrainSample
 from .fits import (bessel_moments, bessel_x_law, chicago_law, fit_bessel_x, fit_chicago, fit_powerlaw_low,
                    fit_psi_gaussian, fit_pst, fit_pw, fit_tail, pst_law, pw_law)
+from .population import CONTACT_CHUNK, GrainSample
 from .transforms import pf_from_px, pf_from_px_normalised, px_from_pf, px_from_pf_normalised
 
 __all__ = [
@@ -128,8 +128,8 @@ def _contact_pdf(sample, quantity: str, edges: np.ndarray, bandwidth_factor: flo
     if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
         raise ValueError("edges must be uniform and start at 0")
     n_bins, dx = edges.size - 1, float(edges[1] - edges[0])
-    hist, mean, sw, sww = kernels.contact_histogram(sample, n_bins, 1.0 / dx, max(1, CONTACT_CHUNK // (4 * sample.k)),
-                                                    quantity)
+    chunk = max(1, CONTACT_CHUNK // (4 * sample.k))  # grains a numpy chunk
+    hist, mean, sw, sww = kernels.contact_histogram(sample, n_bins, 1.0 / dx, chunk, quantity)
     if not sww > 0:
         return np.full(n_bins, np.nan), float("nan"), 0.0, float("nan")
     n_eff = sw * sw / sww

@@ -46,8 +46,8 @@ def thin_columns(weight: np.ndarray, m: int, rng: np.random.Generator) -> np.nda
     its normalised weights; column j takes those in (cw_{j-1}, cw_j].  The number of positions at or
     below c is min(floor(m c - u) + 1, m) (at least 0), so each column's count is a difference of two
     of them (:func:`edwards_full.kernels.thin_columns`: compiled, or by ``np.repeat``): linear in n k
-    (a search of the n m positions among the n k sums took ten times as long at 10^6 x 32).  A row
-    of no positive weight draws uniformly.
+    (a search of the n m positions among the n k sums took 2.4 s at 10^6 x 32, against 0.37 s
+    compiled and 0.72 s by numpy, one run).  A row of no positive weight draws uniformly.
 
     Parameters
     ----------
