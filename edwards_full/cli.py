@@ -5,7 +5,7 @@
                        [--checkpoint FILE.nc] [--resume FILE.nc] [--max-iter N] [--format png|pdf|svg]
                        [--dpi DPI] [--quiet]
     edwards-full scene --default | SCENE.json
-    edwards-full main [--out DIR] [--grains N] [--seed S] [--format png|pdf|svg] [--dpi DPI]
+    edwards-full main [--out DIR] [--grains N] [--seed S] [--format png|pdf|svg] [--dpi DPI] [--serial]
     edwards-full --version
     edwards-full sample SOLUTION.nc --grains N --seed S --stat NAME [--stat NAME ...] --out STATS.nc
     edwards-full compare FORCES [FORCES ...] --solution SOL.nc [--solution SOL2.nc ...] --out CMP.nc
@@ -304,15 +304,47 @@ def _cmd_scene(args) -> int:
     return 0
 
 
+def _main_child(scene, cfg, seed: int, out: Path, figures: Path, quiet: bool, figure_options: dict,
+                invocation_text: str) -> None:
+    """The MSTE of the main job in its own process (spawned): solve, file, figures; exits 0, 3 or 130/143.
+
+    Its own process, not a thread: warnings, signals and the kernels' thread pool are per process, and
+    a Ctrl-C reaches both processes (each writes what it computed).
+    """
+    from .interrupts import exit_status, terminate_as_interrupt
+    from .provenance import invocation
+
+    terminate_as_interrupt()
+    try:
+        with invocation(invocation_text):
+            _run_solve(scene, cfg, seed, out, figures, quiet, figure_options=figure_options)
+    except KeyboardInterrupt as err:
+        sys.exit(exit_status(err))
+    except SolverFailure:
+        sys.exit(3)
+
+
 @command("main", "the main job: full solve of the paper's scene with the MSTE beside it",
          arg("--out", default="out"),
          arg("--grains", type=int, default=250_000),
          arg("--seed", type=int, default=0),
          *FIGURE_ARGS,
+         arg("--serial", action="store_true",
+             help="solve the MSTE after the full solver in this process (default: beside it, in a second process)"),
          arg("--quiet", action="store_true"))
 def _cmd_main(args) -> int:
-    """The README's main job: the paper's scene by the full solver, with the MSTE beside it."""
+    """The README's main job: the paper's scene by the full solver, with the MSTE beside it.
+
+    The MSTE runs in a second process while the full solver runs here: the full solve keeps about one
+    of two cores busy on average (its serial parts: the density, the driver), so the MSTE's solve,
+    file and figures fit beside it.  Both write the files a serial run writes, bit for bit (the
+    kernels' sums do not depend on the threads they run on).
+    """
+    import multiprocessing
+
+    from .io import read
     from .plots import plot_overlay
+    from .provenance import current_invocation
     from .scene import Scene
 
     seed = _seed(args.seed)
@@ -328,14 +360,35 @@ def _cmd_main(args) -> int:
     _check_paths({f"{m}.nc": outdir / f"{m}.nc" for m in MAIN_METHODS}, None,
                  {f"figures_{m}": outdir / f"figures_{m}" for m in (*MAIN_METHODS, "overlay")})
     t0 = time.perf_counter()
-    sols = {}
-    for method, cfg in configs.items():
-        sols[method] = _run_solve(scene, cfg, seed, outdir / f"{method}.nc", outdir / f"figures_{method}",
-                                  args.quiet, figure_options=figure_options)
-    plot_overlay({m: s.dataset for m, s in sols.items()}, outdir / "figures_overlay", **figure_options)
+    paths = {m: (outdir / f"{m}.nc", outdir / f"figures_{m}") for m in MAIN_METHODS}
+    beside = [m for m in MAIN_METHODS if m != "full"] if not args.serial else []
+    children = {m: multiprocessing.get_context("spawn").Process(
+        target=_main_child, args=(scene, configs[m], seed, *paths[m], args.quiet, figure_options,
+                                  current_invocation() or ""), name=f"edwards-full main {m}") for m in beside}
+    for child in children.values():
+        child.start()
+    datasets = {}
+    try:
+        for method in MAIN_METHODS:
+            if method not in children:
+                datasets[method] = _run_solve(scene, configs[method], seed, *paths[method], args.quiet,
+                                              figure_options=figure_options).dataset
+        for method, child in children.items():
+            child.join()
+            if child.exitcode != 0:
+                sys.stderr.write(f"edwards-full: the {method} solve ended with status {child.exitcode}\n")
+                return child.exitcode if child.exitcode in (3, 130, 143) else 1
+            datasets[method] = read(paths[method][0])
+    except BaseException:  # Ctrl-C, SIGTERM, a failure: the MSTE's process stops too (and keeps its part)
+        for child in children.values():
+            if child.is_alive():
+                child.terminate()
+            child.join(60)
+        raise
+    datasets = {m: datasets[m] for m in MAIN_METHODS}  # the legend's order
+    plot_overlay(datasets, outdir / "figures_overlay", **figure_options)
     if not args.quiet:
-        for m, s in sols.items():
-            ds = s.dataset
+        for m, ds in datasets.items():
             f0 = float(ds.f[0])
             p0 = float(ds.fit_chicago_P0) if "fit_chicago_P0" in ds else float("nan")
             sys.stderr.write(f"[{m}] P_f(0) = {p0:.3f} (the chicago fit's, extrapolated to f = 0; first bin "

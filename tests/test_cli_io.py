@@ -85,6 +85,26 @@ def test_solve_writes_a_solution_with_every_required_name(tmp_path, capsys):
     assert len(list(figs.glob("*.png"))) == 8
 
 
+def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_path):
+    """The main job solves the MSTE in a second process beside the full solver: its files are those of the
+    same solves in this process, bit for bit but for the run's provenance and wall clock (a process that
+    drew other numbers, or wrote before its solve ended, differs), with every figure."""
+    from edwards_full.provenance import PER_RUN
+
+    out = tmp_path / "main"
+    assert main(["main", "--grains", "3000", "--seed", "2", "--out", str(out), "--quiet"]) == 0
+    for fig in ("figures_full", "figures_msa-1"):
+        assert len(list((out / fig).glob("*.png"))) == 8
+    assert len(list((out / "figures_overlay").glob("*.png"))) == 4
+    for method in ("full", "msa-1"):
+        solve(Scene(), SolverConfig(method=method, n_grains=3000), seed=2).to_netcdf(tmp_path / f"{method}.nc")
+        a, b = (read(p).drop_vars("wall_time") for p in (out / f"{method}.nc", tmp_path / f"{method}.nc"))
+        for ds in (a, b):
+            for key in PER_RUN:
+                ds.attrs.pop(key, None)
+        xr.testing.assert_identical(a, b)
+
+
 def test_read_refuses_what_is_not_a_solution(tmp_path):
     text = tmp_path / "notes.nc"
     text.write_text("hello")
