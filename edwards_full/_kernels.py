@@ -556,6 +556,27 @@ def thin_rows(weight, u, m, out):  # pragma: no cover - compiled
 
 
 @_jit
+def load_hist(s, t, W, C, D, scale, lo, hi, inv, n, hist_out):  # pragma: no cover - compiled
+    """Weighted histogram of every candidate's load w = t (C_i + s D_i) / 2 over ``scale``, as
+    ``kernels.load_histogram``'s numpy path: bin ``int((w / scale - lo) inv)``, the last one holding
+    ``hi``, values outside [lo, hi] dropped.  ``s, t, W`` (n, k); ``C, D`` (n,); ``hist_out`` (nb, n)
+    per fixed grain block."""
+    m, k = s.shape
+    nb = hist_out.shape[0]
+    for blk in prange(nb):
+        a, b = _block(m, nb, blk)
+        for i in range(a, b):
+            ci, di = C[i], D[i]
+            for j in range(k):
+                v = (0.5 * t[i, j]) * (ci + s[i, j] * di) / scale
+                if v >= lo and v <= hi:
+                    q = int((v - lo) * inv)
+                    if q > n - 1:
+                        q = n - 1
+                    hist_out[blk, q] += W[i, j]
+
+
+@_jit
 def hist1d(x, w, unit, x_div, lo, hi, scale, n, hist_out):  # pragma: no cover - compiled
     """Weighted histogram of x / x_div on uniform bins, as ``density.uniform_histogram``'s numpy path.
 

@@ -50,7 +50,7 @@ __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "c
            "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_fused_candidates", "z_bin",
            "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram",
            "contact_histogram", "contact_values", "contact_maps",
-           "uniform_histogram", "thin_columns"]
+           "uniform_histogram", "thin_columns", "load_histogram"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -785,6 +785,37 @@ def uniform_histogram(values: np.ndarray, weights: np.ndarray | None, lo: float,
         i = ((x[keep] - lo) * inv).astype(np.intp)
         np.minimum(i, n_bins - 1, out=i)  # the right edge belongs to the last bin
         out += np.bincount(i, None if w is None else w[a:a + chunk][keep], minlength=n_bins)
+    return out
+
+
+def load_histogram(s: np.ndarray, t: np.ndarray, W: np.ndarray, C: np.ndarray, D: np.ndarray, scale: float,
+                   lo: float, hi: float, n_bins: int, chunk: int) -> np.ndarray:
+    """Weighted histogram of the loads w = t (C + s D) / 2 of every candidate over ``scale``, shape (n_bins,).
+
+    A grain's load on an axis is linear in its (s, t), C and D its contacts' sums on that axis
+    (:func:`edwards_full.observables.pdf_w`).  Uniform bins of [lo, hi], the last holding ``hi``.
+    Compiled: :func:`_kernels.load_hist` (no array of the loads); numpy: ``chunk`` grains at a time.
+
+    Parameters
+    ----------
+    s, t, W : ndarray, shape (n, k)
+    C, D : ndarray, shape (n,)
+    scale, lo, hi : float
+    n_bins, chunk : int
+    """
+    inv = n_bins / (hi - lo)
+    if compiled():
+        blocks = np.zeros((BLOCKS, n_bins))
+        _kernels.load_hist(_c(s), _c(t), _c(W), _c(C), _c(D), float(scale), float(lo), float(hi), inv, n_bins,
+                           blocks)
+        return blocks.sum(axis=0)
+    out = np.zeros(n_bins)
+    for a in range(0, s.shape[0], chunk):
+        sl = slice(a, a + chunk)
+        v = ((0.5 * t[sl]) * (C[sl, None] + s[sl] * D[sl, None]) / scale).ravel()
+        keep = (v >= lo) & (v <= hi)
+        i = np.minimum(((v[keep] - lo) * inv).astype(np.intp), n_bins - 1)
+        out += np.bincount(i, W[sl].ravel()[keep], minlength=n_bins)
     return out
 
 

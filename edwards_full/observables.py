@@ -333,13 +333,21 @@ def pdf_w(sample, rotations: np.ndarray, w_edges: np.ndarray, method: str = "his
     out = np.empty((rotations.size, w_edges.size - 1))
     means = np.empty(rotations.size)
     W = sample.weight
-    trig = (np.cos(sample.theta), np.sin(sample.theta)) if isinstance(sample, GrainSample) else None
+    four = isinstance(sample, GrainSample)
+    uniform = np.allclose(np.diff(w_edges), w_edges[1] - w_edges[0])
+    if four:  # cos, sin of the angles once; per grain sum W t, sum W t s: the loads' mean with no pass over them
+        trig = (np.cos(sample.theta), np.sin(sample.theta))
+        Wt, Wts = np.einsum("nk,nk->n", W, sample.t), np.einsum("nk,nk,nk->n", W, sample.t, sample.s)
     for i, phi in enumerate(rotations):  # a handful of rotations; vectorised over grains
-        if method == "hist" and trig is not None:  # blocks of grains: small temporaries
-            sums, step = _axis_sums(sample, phi, trig), max(1, CONTACT_CHUNK // sample.k)
-            blocks = [slice(a, a + step) for a in range(0, sample.n, step)]
-            out[i], means[i] = _hist_normalised(
-                lambda: ((v.ravel(), W[b].ravel()) for b in blocks for v in _loads_on_axes(sample, sums, b)), w_edges)
+        if method == "hist" and four and uniform:  # loads t (C + s D) / 2 binned as they are made
+            Cx, Dx, Cy, Dy = _axis_sums(sample, phi, trig)
+            total = 2.0 * float(W.sum())
+            means[i] = 0.5 * float(np.einsum("n,n->", Cx + Cy, Wt) + np.einsum("n,n->", Dx + Dy, Wts)) / total
+            step = max(1, CONTACT_CHUNK // sample.k)
+            hist = sum(kernels.load_histogram(sample.s, sample.t, W, C, D, means[i], float(w_edges[0]),
+                                              float(w_edges[-1]), w_edges.size - 1, step)
+                       for C, D in ((Cx, Dx), (Cy, Dy)))
+            out[i] = hist / (total * np.diff(w_edges))
         elif method == "hist":
             wx, wy = rotated_loads(sample, phi)
             out[i], means[i] = _hist_normalised(lambda: ((v.ravel(), W.ravel()) for v in (wx, wy)), w_edges)

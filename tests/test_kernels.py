@@ -373,3 +373,25 @@ def test_sort_order_is_argsorts_with_and_without_a_runaway_tail(tail, monkeypatc
     count = np.empty(x.size + 1, dtype=np.int64)
     assert _kernels.sort_order(x, float(x.min()), float(x.max()), np.empty(x.size, dtype=np.intp), count,
                                kernels.SORT_MAX_BUCKET) is (not tail)
+
+
+def test_load_histogram_compiled_matches_numpy_and_the_rotated_loads(monkeypatch):
+    """P_w's bins: the loads t (C + s D) / 2 binned as they are made, on both paths, equal np.histogram of
+    observables.rotated_loads (the forces summed over the contacts on each axis)."""
+    from edwards_full import kernels
+    from edwards_full.observables import _axis_sums, rotated_loads
+
+    g = _contact_sample()
+    phi = np.pi / 6
+    Cx, Dx, Cy, Dy = _axis_sums(g, phi)
+    wx, wy = rotated_loads(g, phi)
+    edges = np.linspace(0.0, 5.0, 51)
+    for C, D, w in ((Cx, Dx, wx), (Cy, Dy, wy)):
+        scale = float(np.average(w, weights=g.weight))
+        out = {}
+        for enabled in (True, False):
+            monkeypatch.setattr(_kernels, "ENABLED", enabled)
+            out[enabled] = kernels.load_histogram(g.s, g.t, g.weight, C, D, scale, 0.0, 5.0, 50, 700)
+        ref, _ = np.histogram(w / scale, bins=edges, weights=g.weight)
+        np.testing.assert_allclose(out[True], out[False], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(out[True], ref, rtol=1e-9, atol=1e-12)
