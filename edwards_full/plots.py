@@ -51,6 +51,9 @@ DPI = 120
 #: the formats figures are written in (``--format``)
 FORMATS = ("png", "pdf", "svg")
 PathLike = str | Path
+#: zlib level of PNG files: 3 writes them in 40 % of the time of PIL's default 6, 6 % larger
+#: (data/figure_benchmark.md)
+PNG_COMPRESS_LEVEL = 3
 
 _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 
@@ -68,14 +71,32 @@ def new_figure(figsize: tuple[float, float] = (6.0, 4.5)) -> Figure:
 
 def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) -> Figure:
     """Save ``fig`` if ``path`` is given, in its suffix's format (png without one), at ``dpi`` (default
-    :data:`DPI`; vector formats keep it for their raster parts), then release it."""
+    :data:`DPI`; vector formats keep it for their raster parts), then release it.
+
+    The figure is drawn once: its layout engine (``new_figure``'s constrained layout) is run here,
+    at the output dpi, and switched off for the draw that writes the file (``savefig`` with an
+    engine draws the whole figure twice, once to lay it out); the engine is put back afterwards,
+    so a later save lays the figure out afresh.  PNG is written at zlib level
+    :data:`PNG_COMPRESS_LEVEL`.
+    """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fmt = path.suffix.lstrip(".").lower() or "png"
         if fmt not in FORMATS:
             raise ValueError(f"figure format {fmt!r} of {path}: use one of {', '.join(FORMATS)}")
-        fig.savefig(path, dpi=DPI if dpi is None else dpi, format=fmt)
+        dpi = DPI if dpi is None else dpi
+        engine = fig.get_layout_engine()
+        if engine is not None:
+            fig.set_dpi(dpi)  # lay out with the text extents of the output (savefig sets the same dpi)
+            engine.execute(fig)
+            fig.set_layout_engine(None)
+        try:
+            fig.savefig(path, dpi=dpi, format=fmt,
+                        **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}))
+        finally:
+            if engine is not None:
+                fig.set_layout_engine(engine)
         # "closing": a bare Figure is not registered with pyplot, so there is no
         # window or global state to release; it is freed with its last reference.
     return fig
