@@ -29,6 +29,7 @@ P_st), ``plot_cf`` (Fig. FMCondS1) and ``plot_overlay`` (Fig. compare).
 from __future__ import annotations
 
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
 from typing import Iterable, Mapping, Sequence
@@ -100,6 +101,49 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
         # "closing": a bare Figure is not registered with pyplot, so there is no
         # window or global state to release; it is freed with its last reference.
     return fig
+
+
+_SUPERSCRIPT = str.maketrans("-−0123456789", "⁻⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_MATH_POWER = re.compile(r"^\$\\mathdefault\{([^$]*)\}\$$")
+#: log axes spanning more decades than this get no minor ticks (8 a decade would crowd them, and
+#: each tick is a few matplotlib artists: a third of a figure's drawing time on the semilog panels)
+MINOR_TICK_DECADES = 4.0
+
+
+class _PlainLogFormatter(ticker.LogFormatterSciNotation):
+    """matplotlib's log tick labels (10^-3, 2x10^-3) as plain text with Unicode superscripts.
+
+    The same labels at the same ticks; mathtext would parse every label afresh in every figure
+    (its cache holds 50), a quarter of the drawing time of a semilog figure.
+    """
+
+    def __call__(self, x, pos=None):
+        label = super().__call__(x, pos)
+        m = _MATH_POWER.match(label)
+        if m is None:
+            return label
+        text = m.group(1).replace(r"\times", "×")
+        return re.sub(r"\^\{([^}]*)\}", lambda g: g.group(1).translate(_SUPERSCRIPT), text)
+
+
+def _finish(fig: Figure) -> Figure:
+    """Cheaper ticks on a figure of this module, before it is saved: log axes labelled in plain text
+    (:class:`_PlainLogFormatter`) and without minor ticks beyond :data:`MINOR_TICK_DECADES`."""
+    for ax in [a for top in fig.axes for a in (top, *top.child_axes)]:
+        for axis, lim in ((ax.xaxis, ax.get_xlim), (ax.yaxis, ax.get_ylim)):
+            if axis.get_scale() != "log":
+                continue
+            for fmt in (axis.get_major_formatter(), axis.get_minor_formatter()):
+                if type(fmt) is ticker.LogFormatterSciNotation:  # the default: relabel it in place
+                    fmt.__class__ = _PlainLogFormatter  # (a subclass without state of its own)
+            lo, hi = sorted(lim())
+            if lo > 0 and math.log10(hi / lo) > MINOR_TICK_DECADES:
+                axis.set_minor_locator(ticker.NullLocator())
+    return fig
+
+
+def _done(fig: Figure, path: PathLike | None) -> Figure:
+    return save_figure(_finish(fig), path)
 
 
 def _var(ds: xr.Dataset, name: str) -> xr.DataArray | None:
@@ -198,8 +242,11 @@ def _label(ds: xr.Dataset) -> str:
 
 
 def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
+    # y = 1.0 here and on every title of this module: a title placed automatically is moved above
+    # whatever of its axes (and insets, twins) reaches over the top, at the cost of their tight
+    # boxes in every draw; nothing of these figures does.
     lab = _label(ds)
-    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9)
+    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9, y=1.0)
 
 
 def _missing(ax: Axes, what: str) -> None:
@@ -411,7 +458,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     if data is None:
         _missing(ax, "P_f")
         _missing(ax_log, "P_f")
-        return save_figure(fig, path)
+        return _done(fig, path)
     f, P = data
     fit = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
     ff = np.linspace(0.0, f.max(), 400)
@@ -441,8 +488,8 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_log.legend(fontsize=7, loc="upper right", frameon=False)
     _pf_inset(ax, f, P, ds, fit)
     _title(ax, ds, "Contact force magnitude")
-    ax_log.set_title("semilog: the tail", fontsize=9)
-    return save_figure(fig, path)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0)
+    return _done(fig, path)
 
 
 def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -468,7 +515,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     data = _xy(ds, "P_fx")
     if data is None:
         _missing(ax, "P_fx")
-        return save_figure(fig, path)
+        return _done(fig, path)
     fx, P = data
     curves: list[tuple[np.ndarray, np.ndarray, str, str, str]] = []
     x0 = float(fx.min()) if fx.min() > 0 else 0.25 * float(np.min(_widths(fx)))
@@ -520,7 +567,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_xlim(0, fx.max())
     ax.legend(fontsize=7, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian force component")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _pw_rows(ds: xr.Dataset) -> list[tuple[float, np.ndarray, np.ndarray]]:
@@ -558,7 +605,7 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     rows = _pw_rows(ds)
     if not rows:
         _missing(ax, "P_w")
-        return save_figure(fig, path)
+        return _done(fig, path)
     for phi, w, P in rows:
         ax.semilogy(w, _positive(P), _rotation_style(phi), color="k", lw=1.2,
                     label=f"rotation {_rotation_label(phi)}")
@@ -575,7 +622,7 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_ylabel(r"$P_w(w)$")
     ax.legend(fontsize=8, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian load per grain")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -604,7 +651,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
             data = (s, y / norm) if norm > 0 else None
     if data is None:
         _missing(ax, "Psi_bar")
-        return save_figure(fig, path)
+        return _done(fig, path)
     s, y = data
     ax.plot(s, y, "o", ms=3, color="k", mfc="none", label=r"$\overline{\Psi}_s(s)$, unit integral")
     c = _scalar(ds, "fit_psi_c")
@@ -618,7 +665,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_ylabel(r"$\overline{\Psi}_s(s)$ (normalised)")
     ax.legend(fontsize=8, loc="upper right", frameon=False)
     _title(ax, ds, "Grain factor")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _pst_fit(ds: xr.Dataset) -> tuple[float, float, float, float] | None:
@@ -646,7 +693,7 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     arr = _pst_arrays(ds)
     if arr is None:
         _missing(fig.add_subplot(), "P_st")
-        return save_figure(fig, path)
+        return _done(fig, path)
     s, t, P = arr
     gs = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
     ax_img = fig.add_subplot(gs[:, 0])
@@ -684,7 +731,7 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_s.set_ylim(bottom=0)
     for a in (ax_t, ax_s):
         a.legend(fontsize=7, frameon=False)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -705,7 +752,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     da = _var(ds, "C_F")
     if da is None or da.ndim != 2:
         _missing(ax, "C_F")
-        return save_figure(fig, path)
+        return _done(fig, path)
     sdim = "s_c" if "s_c" in da.dims else da.dims[0]
     fdim = "F1" if "F1" in da.dims else da.dims[1]
     da = da.transpose(sdim, fdim)
@@ -717,7 +764,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_xlabel("$s$")
     ax.set_ylabel("$F_1$")
     _title(ax, ds, r"Force on contact 1 given $s$, $t = 1$")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -759,7 +806,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         handles, labels = handles + h2, labels + l2
     if not drawn and ess is None:
         _missing(ax, "convergence history")
-        return save_figure(fig, path)
+        return _done(fig, path)
     if drawn:
         _log_ylim(ax, *drawn, pad=2.0)
     ax.set_xlabel("iteration")
@@ -770,7 +817,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     if wt is not None and np.isfinite(wt[1]).any():
         text += f" ({np.nanmax(wt[1]):.3g} s)"
     _title(ax, ds, text)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _ptheta_target(ds: xr.Dataset, n: int) -> tuple[np.ndarray, np.ndarray, str] | None:
@@ -814,7 +861,7 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     data = _xy(ds, "P_theta")
     if data is None:
         _missing(ax, "P_theta")
-        return save_figure(fig, path)
+        return _done(fig, path)
     th, y = data
     err = _xy(ds, "P_theta_err")
     e = err[1] if err is not None and err[1].size == y.size else None
@@ -835,7 +882,8 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         ax_dev.plot(th[ok], z[ok], "o", ms=3, color="k", mfc="none")
         ax_dev.set_ylim(-max(4.0, 1.2 * np.nanmax(np.abs(z))), max(4.0, 1.2 * np.nanmax(np.abs(z))))
         chi2 = float(np.sum(z[ok] ** 2)) / max(int(ok.sum()), 1)
-        ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins", fontsize=8)
+        ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins",
+                         fontsize=8, y=1.0)
     else:
         _missing(ax_dev, "the deviation (no target or error)")
         if target is None:
@@ -846,7 +894,7 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_dev.set_xlabel(r"reduced contact angle $\theta$ (rad)")
     ax.legend(fontsize=7, loc="best", frameon=False)
     _title(ax, ds, text)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 _SOLUTION_FIGURES = (
@@ -933,7 +981,7 @@ def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike, fmt: str 
     paths: list[Path] = []
     for name, figure in (("pf", _overlay_pf), ("px", _overlay_px), ("pw", _overlay_pw), ("pst", _overlay_pst)):
         paths.append(outdir / f"overlay_{name}.{fmt}")
-        save_figure(figure(datasets, sty), paths[-1], dpi)
+        save_figure(_finish(figure(datasets, sty)), paths[-1], dpi)
     return paths
 
 
@@ -977,8 +1025,8 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     for a in (ax, ax_log):
         a.set_xlabel(r"$f = F/\langle F\rangle$")
         a.set_ylabel(r"$P_f(f)$")
-    ax.set_title("Contact force magnitude: comparison", fontsize=9)
-    ax_log.set_title("semilog: the tail", fontsize=9)
+    ax.set_title("Contact force magnitude: comparison", fontsize=9, y=1.0)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0)
     return fig
 
 
@@ -1002,7 +1050,7 @@ def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         ax.legend(fontsize=8, loc="upper right", frameon=False)
     ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
     ax.set_ylabel(r"$P_x(f_x)$")
-    ax.set_title("Cartesian force component: comparison", fontsize=9)
+    ax.set_title("Cartesian force component: comparison", fontsize=9, y=1.0)
     return fig
 
 
@@ -1030,7 +1078,7 @@ def _overlay_pw(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         else:
             _missing(ax, "P_w")
         ax.set_xlabel(r"$w/\langle w\rangle$")
-        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9)
+        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9, y=1.0)
     axes[0].set_ylabel(r"$P_w(w)$")
     return fig
 
@@ -1060,6 +1108,6 @@ def _overlay_pst(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     ax_t.set_ylabel(r"$\int P_{st}\,ds$")
     ax_s.set_xlabel("$s$")
     ax_s.set_ylabel(r"$\int P_{st}\,dt$")
-    ax_t.set_title("(a) t marginal", fontsize=9)
-    ax_s.set_title("(b) s marginal", fontsize=9)
+    ax_t.set_title("(a) t marginal", fontsize=9, y=1.0)
+    ax_s.set_title("(b) s marginal", fontsize=9, y=1.0)
     return fig

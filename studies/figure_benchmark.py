@@ -10,7 +10,8 @@ four overlay figures of all solutions together likewise: the same work as the
 main job's ``plot_solution`` calls and its ``plot_overlay``.  The table gives,
 per figure, the first repeat (``cold``: what the main job pays, once per
 process, font and mathtext caches empty) and the fastest of the repeats, build
-and save apart; the totals below it sum them.  Matplotlib's import is timed
+and save apart; the totals below it sum them, and the CPU time of each repeat
+follows (on a shared machine wall time counts others' work too).  Matplotlib's import is timed
 on its own (the main job pays it once).  Speed is measured here, never
 asserted in tests.  Files go to a temporary directory unless ``--keep``.
 """
@@ -44,7 +45,9 @@ def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Pa
         datasets[str(ds.attrs.get("method", p.stem))] = ds
     sty = plots._styles(datasets)
     rows: dict[tuple[str, str], list[tuple[float, float, int]]] = {}
+    cpu = []  # CPU seconds of each repeat: on a shared machine wall time also counts others' work
     for rep in range(repeats):
+        c0 = time.process_time()
         for name, fn, per_solution in _figures(plots):
             targets = [(lab, {lab: ds}) for lab, ds in datasets.items()] if per_solution else [("overlay", datasets)]
             for lab, dsets in targets:
@@ -55,13 +58,15 @@ def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Pa
                 plots.save_figure(fig, out, dpi)
                 t3 = time.perf_counter()
                 rows.setdefault((lab, name), []).append((t2 - t1, t3 - t2, out.stat().st_size))
+        cpu.append(time.process_time() - c0)
     table = []
     for (lab, name), reps in rows.items():
         cold_b, cold_s, size = reps[0]
         table.append({"solution": lab, "figure": name, "cold_build_s": cold_b, "cold_save_s": cold_s,
                       "best_build_s": min(r[0] for r in reps), "best_save_s": min(r[1] for r in reps),
                       "bytes": size})
-    return {"import_s": import_s, "repeats": repeats, "format": fmt, "dpi": dpi or plots.DPI, "rows": table}
+    return {"import_s": import_s, "repeats": repeats, "format": fmt, "dpi": dpi or plots.DPI, "rows": table,
+            "cpu_s": cpu}
 
 
 def report(res: dict) -> str:
@@ -78,6 +83,7 @@ def report(res: dict) -> str:
                  f"{sum(r['bytes'] for r in res['rows']) / 1e3:7.1f}")
     lines.append(f"cold total (build + save, as the main job pays): {tot['cold_build_s'] + tot['cold_save_s']:.3f} s; "
                  f"best total: {tot['best_build_s'] + tot['best_save_s']:.3f} s")
+    lines.append(f"CPU time of each repeat (all figures): {', '.join(f'{c:.3f}' for c in res['cpu_s'])} s")
     return "\n".join(lines)
 
 
