@@ -17,7 +17,11 @@ in it) and ``P_theta_err`` / ``P_theta_target_err`` (counts per bin), drawn as
 
 Figures are built as bare :class:`~matplotlib.figure.Figure` objects on an
 Agg canvas, so nothing is ever shown interactively and the caller's pyplot
-backend is left alone.  Missing optional variables and missing or NaN fits
+backend is left alone.  They are laid out with fixed margins (:class:`Margins`,
+held by ``tests/test_plots.py``: no label off the figure or touching another)
+rather than by a layout engine, and drawn once per file: the main job's twenty
+figures take a third of the time they took laid out by constrained layout
+(``python -m studies.figure_benchmark``, data/figure_benchmark.md).  Missing optional variables and missing or NaN fits
 are tolerated: the corresponding curve is skipped (a panel whose data are
 absent says so in place of the plot).
 
@@ -32,7 +36,7 @@ import math
 import re
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 import xarray as xr
@@ -45,7 +49,7 @@ from . import observables as ob
 
 __all__ = [
     "plot_pf", "plot_px", "plot_pw", "plot_psi", "plot_pst", "plot_cf",
-    "plot_convergence", "plot_ptheta", "plot_solution", "plot_overlay", "new_figure", "save_figure",
+    "plot_convergence", "plot_ptheta", "plot_solution", "plot_overlay", "new_figure", "save_figure", "Margins",
 ]
 
 DPI = 120
@@ -55,6 +59,8 @@ PathLike = str | Path
 #: zlib level of PNG files: 3 writes them in 40 % of the time of PIL's default 6, 6 % larger
 #: (data/figure_benchmark.md)
 PNG_COMPRESS_LEVEL = 3
+#: points between an axes and its title: clear of a y tick label at the top of the axis
+TITLE_PAD = 8.0
 
 _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 
@@ -63,11 +69,41 @@ _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 # helpers
 # ----------------------------------------------------------------------------
 
-def new_figure(figsize: tuple[float, float] = (6.0, 4.5)) -> Figure:
-    """A bare Figure attached to an Agg canvas (no pyplot, nothing shown)."""
-    fig = Figure(figsize=figsize, layout="constrained")
+def new_figure(figsize: tuple[float, float] = (6.0, 4.5),
+               margins: Margins | None = None) -> Figure:
+    """A bare Figure attached to an Agg canvas (no pyplot, nothing shown).
+
+    Without ``margins`` it is laid out by matplotlib's constrained layout when saved; with them
+    (inches, see :class:`Margins`) its subplot grid has those fixed margins and gaps and no
+    layout engine: the figures of this module, whose decorations are known in advance, are laid
+    out so (constrained layout measures every axis twice per save, a third of their time).
+    """
+    fig = Figure(figsize=figsize, layout="constrained" if margins is None else None)
     FigureCanvasAgg(fig)
+    if margins is not None:
+        margins.apply(fig)
     return fig
+
+
+class Margins(NamedTuple):
+    """Fixed margins of a figure's subplot grid, in inches: the room of the tick labels, axis labels
+    and titles around it, and the gaps between its ``ncols`` columns and ``nrows`` rows."""
+
+    left: float = 0.75
+    right: float = 0.25
+    bottom: float = 0.55
+    top: float = 0.3
+    ncols: int = 1
+    wgap: float = 0.0
+    nrows: int = 1
+    hgap: float = 0.0
+
+    def apply(self, fig: Figure) -> None:
+        w, h = fig.get_size_inches()
+        cell_w = (w - self.left - self.right - (self.ncols - 1) * self.wgap) / self.ncols
+        cell_h = (h - self.bottom - self.top - (self.nrows - 1) * self.hgap) / self.nrows
+        fig.subplots_adjust(left=self.left / w, right=1 - self.right / w, bottom=self.bottom / h,
+                            top=1 - self.top / h, wspace=self.wgap / cell_w, hspace=self.hgap / cell_h)
 
 
 def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) -> Figure:
@@ -246,7 +282,7 @@ def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
     # whatever of its axes (and insets, twins) reaches over the top, at the cost of their tight
     # boxes in every draw; nothing of these figures does.
     lab = _label(ds)
-    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9, y=1.0)
+    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9, y=1.0, pad=TITLE_PAD)
 
 
 def _missing(ax: Axes, what: str) -> None:
@@ -452,7 +488,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((11.0, 4.5))
+    fig = new_figure((11.0, 4.5), Margins(left=0.7, ncols=2, wgap=0.85))
     ax, ax_log = fig.subplots(1, 2)
     data = _xy(ds, "P_f")
     if data is None:
@@ -488,7 +524,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_log.legend(fontsize=7, loc="upper right", frameon=False)
     _pf_inset(ax, f, P, ds, fit)
     _title(ax, ds, "Contact force magnitude")
-    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0, pad=TITLE_PAD)
     return _done(fig, path)
 
 
@@ -510,7 +546,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     data = _xy(ds, "P_fx")
     if data is None:
@@ -600,7 +636,7 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     rows = _pw_rows(ds)
     if not rows:
@@ -640,7 +676,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     data = _xy(ds, "Psi_bar_density")
     if data is None:
@@ -689,13 +725,13 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((10.0, 4.5))
+    fig = new_figure((10.0, 4.5), Margins(left=0.7, ncols=2, wgap=1.0, nrows=2, hgap=0.6))
     arr = _pst_arrays(ds)
     if arr is None:
         _missing(fig.add_subplot(), "P_st")
         return _done(fig, path)
     s, t, P = arr
-    gs = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.5, 1.0))
     ax_img = fig.add_subplot(gs[:, 0])
     ax_t = fig.add_subplot(gs[0, 1])
     ax_s = fig.add_subplot(gs[1, 1])
@@ -747,7 +783,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 4.8))
+    fig = new_figure((6.0, 4.8), Margins(left=0.7, right=0.8))
     ax = fig.add_subplot()
     da = _var(ds, "C_F")
     if da is None or da.ndim != 2:
@@ -781,7 +817,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins(right=0.75))
     ax = fig.add_subplot()
     styles = (("residual", "-o", "C0", "residual"),
               ("residual_lag", "-s", "C1", "lag residual"),
@@ -835,6 +871,9 @@ def _ptheta_target(ds: xr.Dataset, n: int) -> tuple[np.ndarray, np.ndarray, str]
     return None
 
 
+PTHETA_MARGINS = Margins(nrows=2, hgap=0.35)
+
+
 def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     """Collapsed contact-angle law of the output grains against its protocol's own target.
 
@@ -856,7 +895,7 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 5.5))
+    fig = new_figure((6.0, 5.5), PTHETA_MARGINS)
     ax, ax_dev = fig.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     data = _xy(ds, "P_theta")
     if data is None:
@@ -883,11 +922,12 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         ax_dev.set_ylim(-max(4.0, 1.2 * np.nanmax(np.abs(z))), max(4.0, 1.2 * np.nanmax(np.abs(z))))
         chi2 = float(np.sum(z[ok] ** 2)) / max(int(ok.sum()), 1)
         ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins",
-                         fontsize=8, y=1.0)
+                         fontsize=8, y=1.0, pad=TITLE_PAD)
     else:
         _missing(ax_dev, "the deviation (no target or error)")
-        if target is None:
-            text += " (no target in this file for this protocol)"
+        if target is None:  # on a line of its own: the title would run off the figure
+            text += "\n(no target in this file for this protocol)"
+            PTHETA_MARGINS._replace(top=0.5).apply(fig)
     ax.set_xlim(th.min() - 0.5 * (th[1] - th[0]), th.max() + 0.5 * (th[1] - th[0]))
     ax.set_ylabel(r"$P_\theta(\theta)$ / fabric density")
     ax_dev.set_ylabel(r"(data $-$ target) / $\sigma$")
@@ -988,7 +1028,7 @@ def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike, fmt: str 
 def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_f, linear with log-log inset, and semilog (the tail, where full and MSA differ), each with its
     +-2 sigma Monte Carlo band (a figure of :func:`plot_overlay`)."""
-    fig = new_figure((11.0, 4.5))
+    fig = new_figure((11.0, 4.5), Margins(left=0.7, ncols=2, wgap=0.85))
     ax, ax_log = fig.subplots(1, 2)
     ax_log.set_yscale("log")
     ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
@@ -1025,14 +1065,14 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     for a in (ax, ax_log):
         a.set_xlabel(r"$f = F/\langle F\rangle$")
         a.set_ylabel(r"$P_f(f)$")
-    ax.set_title("Contact force magnitude: comparison", fontsize=9, y=1.0)
-    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0)
+    ax.set_title("Contact force magnitude: comparison", fontsize=9, y=1.0, pad=TITLE_PAD)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig
 
 
 def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_x, semilog (a figure of :func:`plot_overlay`)."""
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     ys, xmax = [], 0.0
     for lab, ds in datasets.items():
@@ -1050,7 +1090,7 @@ def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         ax.legend(fontsize=8, loc="upper right", frameon=False)
     ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
     ax.set_ylabel(r"$P_x(f_x)$")
-    ax.set_title("Cartesian force component: comparison", fontsize=9, y=1.0)
+    ax.set_title("Cartesian force component: comparison", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig
 
 
@@ -1059,7 +1099,7 @@ def _overlay_pw(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     rows = {lab: _pw_rows(ds) for lab, ds in datasets.items()}
     ref = next((r for r in rows.values() if r), [])
     rotations = [phi for phi, _, _ in ref] or [0.0]
-    fig = new_figure((4.0 * len(rotations), 4.0))
+    fig = new_figure((4.0 * len(rotations), 4.0), Margins(ncols=len(rotations), wgap=0.55))
     axes = fig.subplots(1, len(rotations), squeeze=False)[0]
     for ax, phi in zip(axes, rotations):
         ys = []
@@ -1078,14 +1118,14 @@ def _overlay_pw(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         else:
             _missing(ax, "P_w")
         ax.set_xlabel(r"$w/\langle w\rangle$")
-        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9, y=1.0)
+        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9, y=1.0, pad=TITLE_PAD)
     axes[0].set_ylabel(r"$P_w(w)$")
     return fig
 
 
 def _overlay_pst(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_st marginals (a figure of :func:`plot_overlay`)."""
-    fig = new_figure((10.0, 4.0))
+    fig = new_figure((10.0, 4.0), Margins(ncols=2, wgap=0.85))
     ax_t, ax_s = fig.subplots(1, 2)
     yts = []
     for lab, ds in datasets.items():
@@ -1108,6 +1148,6 @@ def _overlay_pst(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     ax_t.set_ylabel(r"$\int P_{st}\,ds$")
     ax_s.set_xlabel("$s$")
     ax_s.set_ylabel(r"$\int P_{st}\,dt$")
-    ax_t.set_title("(a) t marginal", fontsize=9, y=1.0)
-    ax_s.set_title("(b) s marginal", fontsize=9, y=1.0)
+    ax_t.set_title("(a) t marginal", fontsize=9, y=1.0, pad=TITLE_PAD)
+    ax_s.set_title("(b) s marginal", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig

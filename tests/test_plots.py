@@ -287,3 +287,54 @@ def test_a_failed_fit_is_not_drawn(solution):
     labels = [ln.get_label() for ln in plots.plot_px(ds).axes[0].lines]
     assert not any(lab.startswith("$C_1") for lab in labels)
     assert any("Bessel fit failed (degenerate)" in lab for lab in labels)
+
+
+# ----------------------------------------------------------------------------
+# layout: fixed margins must leave every label on the figure and apart (issue 16)
+# ----------------------------------------------------------------------------
+
+def _drawn_texts(fig, monkeypatch) -> list:
+    """(text, window extent) of every non-empty Text the draw of ``fig`` at plots.DPI renders."""
+    import matplotlib.text as mtext
+
+    boxes = []
+    draw = mtext.Text.draw
+
+    def recording(self, renderer):
+        draw(self, renderer)
+        if self.get_visible() and self.get_text().strip():
+            boxes.append((self.get_text(), self.get_window_extent(renderer)))
+
+    with monkeypatch.context() as m:
+        m.setattr(mtext.Text, "draw", recording)
+        fig.set_dpi(plots.DPI)
+        fig.canvas.draw()
+    return boxes
+
+
+def _layout_problems(fig, monkeypatch) -> list[str]:
+    boxes = _drawn_texts(fig, monkeypatch)
+    w, h = fig.canvas.get_width_height()
+    out = [f"off the figure: {t!r}" for t, b in boxes
+           if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > w + 0.5 or b.y1 > h + 0.5]
+    for i, (ta, a) in enumerate(boxes):  # at least 1 px apart: touching tick labels read as one
+        for tb, b in boxes[i + 1:]:
+            if min(a.x1, b.x1) - max(a.x0, b.x0) > -1 and min(a.y1, b.y1) - max(a.y0, b.y0) > -1:
+                out.append(f"overlap: {ta!r} / {tb!r}")
+    return out
+
+
+def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
+    """Every figure, of a complete and of a partial solution (missing-data notes, no target): each
+    title, axis and tick label and legend entry lies on the figure and clear of every other.  The
+    check fails for the fixed margins made 0.1 in narrower (tick labels run off the edge)."""
+    partial = solution.drop_vars(["P_theta_target", "P_theta_target_err", "C_F", "residual_lag", "ess"],
+                                 errors="ignore")
+    other = synthetic_solution("msa-1", seed=2)
+    figures = [(f"{lab} {fn.__name__}", fn(ds)) for lab, ds in (("full", solution), ("partial", partial))
+               for fn in SINGLE]
+    sty = plots._styles(["full", "msa-1"])
+    figures += [(fn.__name__, fn({"full": solution, "msa-1": other}, sty))
+                for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
+    problems = [f"{name}: {p}" for name, fig in figures for p in _layout_problems(fig, monkeypatch)]
+    assert not problems, problems
