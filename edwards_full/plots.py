@@ -106,6 +106,20 @@ class Margins(NamedTuple):
                             top=1 - self.top / h, wspace=self.wgap / cell_w, hspace=self.hgap / cell_h)
 
 
+_MATHTEXT: dict[type, object] = {}
+
+
+def _share_mathtext(renderer) -> None:
+    """Let a renderer parse mathtext through the parser of the first renderer of its class.
+
+    Each renderer makes its own parser, and parses are cached per parser: every figure would
+    parse its labels afresh (pyparsing, several ms each: a sixth of the main job's figure time).
+    The cache is keyed by text, font properties and dpi, so one parser serves every figure."""
+    own = getattr(renderer, "mathtext_parser", None)
+    if own is not None:
+        renderer.mathtext_parser = _MATHTEXT.setdefault(type(renderer), own)
+
+
 def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) -> Figure:
     """Save ``fig`` if ``path`` is given, in its suffix's format (png without one), at ``dpi`` (default
     :data:`DPI`; vector formats keep it for their raster parts), then release it.
@@ -124,8 +138,10 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
             raise ValueError(f"figure format {fmt!r} of {path}: use one of {', '.join(FORMATS)}")
         dpi = DPI if dpi is None else dpi
         engine = fig.get_layout_engine()
+        fig.set_dpi(dpi)  # lay out and draw with the text extents of the output (savefig sets this dpi)
+        if fmt == "png" and isinstance(fig.canvas, FigureCanvasAgg):
+            _share_mathtext(fig.canvas.get_renderer())  # the renderer savefig reuses: same size, dpi
         if engine is not None:
-            fig.set_dpi(dpi)  # lay out with the text extents of the output (savefig sets the same dpi)
             engine.execute(fig)
             fig.set_layout_engine(None)
         try:
