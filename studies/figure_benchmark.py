@@ -2,6 +2,7 @@
 
     python -m studies.figure_benchmark --solutions OUT/full.nc OUT/msa-1.nc --repeats 3
     python -m studies.figure_benchmark --solutions OUT/full.nc OUT/msa-1.nc --format pdf --keep /tmp/figs
+    python -m studies.figure_benchmark --solutions OUT/msa-1.nc OUT/full.nc --job --repeats 3
 
 The solutions are the files ``edwards-full main --out OUT`` writes.  Per
 repeat, every single-solution figure of every solution is built (the
@@ -14,6 +15,11 @@ and save apart; the totals below it sum them, and the CPU time of each repeat
 follows (on a shared machine wall time counts others' work too).  Matplotlib's import is timed
 on its own (the main job pays it once).  Speed is measured here, never
 asserted in tests.  Files go to a temporary directory unless ``--keep``.
+
+With ``--job`` the calls themselves are timed instead, as the main job makes
+them (``plot_solution`` of each solution in the order given, then
+``plot_overlay`` of all), so that what they do around the figures counts too;
+the first repeat is again the cold one.
 """
 from __future__ import annotations
 
@@ -69,6 +75,44 @@ def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Pa
             "cpu_s": cpu}
 
 
+def run_job(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Path) -> dict:
+    t0 = time.perf_counter()
+    from edwards_full import plots
+    import_s = time.perf_counter() - t0
+    from edwards_full.io import read
+
+    datasets = {}
+    for p in paths:
+        ds = read(p)
+        datasets[str(ds.attrs.get("method", p.stem))] = ds
+    calls = [(f"plot_solution({lab})", lambda d, lab=lab, ds=ds: plots.plot_solution(ds, d / f"figures_{lab}", fmt, dpi))
+             for lab, ds in datasets.items()]
+    calls.append(("plot_overlay", lambda d: plots.plot_overlay(datasets, d / "figures_overlay", fmt, dpi)))
+    reps = []
+    for rep in range(repeats):
+        row = {}
+        c0 = time.process_time()
+        for name, call in calls:
+            t1 = time.perf_counter()
+            call(outdir / f"r{rep}")
+            row[name] = time.perf_counter() - t1
+        row["cpu_s"] = time.process_time() - c0
+        reps.append(row)
+    return {"import_s": import_s, "repeats": repeats, "format": fmt, "dpi": dpi or plots.DPI, "job": reps}
+
+
+def report_job(res: dict) -> str:
+    names = [k for k in res["job"][0] if k != "cpu_s"]
+    lines = [f"import edwards_full.plots (matplotlib): {res['import_s']:.3f} s; format {res['format']}, "
+             f"dpi {res['dpi']}; the main job's calls, {res['repeats']} repeats (first: cold)",
+             f"{'call':24s} " + " ".join(f"{f'rep {i}':>8s}" for i in range(res["repeats"]))]
+    for n in names:
+        lines.append(f"{n:24s} " + " ".join(f"{r[n]:8.3f}" for r in res["job"]))
+    lines.append(f"{'total':24s} " + " ".join(f"{sum(r[n] for n in names):8.3f}" for r in res["job"]))
+    lines.append(f"{'CPU':24s} " + " ".join(f"{r['cpu_s']:8.3f}" for r in res["job"]))
+    return "\n".join(lines)
+
+
 def report(res: dict) -> str:
     lines = [f"import edwards_full.plots (matplotlib): {res['import_s']:.3f} s; format {res['format']}, "
              f"dpi {res['dpi']}, {res['repeats']} repeats",
@@ -95,6 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dpi", type=float, default=None)
     ap.add_argument("--keep", type=Path, default=None, help="write the figures here (kept) instead of a temp dir")
     ap.add_argument("--json", type=Path, default=None, help="also write the rows as JSON here")
+    ap.add_argument("--job", action="store_true", help="time the main job's plot_solution / plot_overlay calls")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be >= 1")
@@ -102,8 +147,9 @@ def main(argv: list[str] | None = None) -> int:
         if not p.exists():
             ap.error(f"no such solution file: {p}")
     with tempfile.TemporaryDirectory() as tmp:
-        res = run(args.solutions, args.repeats, args.format, args.dpi, args.keep or Path(tmp))
-    print(report(res))
+        res = (run_job if args.job else run)(args.solutions, args.repeats, args.format, args.dpi,
+                                             args.keep or Path(tmp))
+    print(report_job(res) if args.job else report(res))
     if args.json:
         args.json.write_text(json.dumps(res, indent=1) + "\n")
     return 0
