@@ -20,7 +20,7 @@ Agg canvas, so nothing is ever shown interactively and the caller's pyplot
 backend is left alone.  They are laid out with fixed margins (:class:`Margins`,
 held by ``tests/test_plots.py``: no label off the figure or touching another)
 rather than by a layout engine, and drawn once per file: the main job's twenty
-figures take a third of the time they took laid out by constrained layout
+figures take 0.34-0.47 of the time they took laid out by constrained layout
 (``python -m studies.figure_benchmark``, data/figure_benchmark.md).  Missing optional variables and missing or NaN fits
 are tolerated: the corresponding curve is skipped (a panel whose data are
 absent says so in place of the plot).
