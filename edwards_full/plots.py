@@ -293,12 +293,34 @@ def _label(ds: xr.Dataset) -> str:
     return ", ".join(parts)
 
 
+#: inches per character of a 9 pt title (DejaVu Sans: digits 0.64 em, lower case ~0.55 em; the main job's
+#: titles average 0.069), a little generous: it only decides whether a title goes on two lines
+_TITLE_CHAR_IN = 0.072
+_TITLE_LINE_IN = 9 * 1.2 / 72
+
+
 def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
+    """Title ``text  [method, fabric, N]``; the bracket on a line of its own where the title would
+    run off the figure (fixed margins: nothing else makes room for it), the top margin grown to
+    hold every line."""
     # y = 1.0 here and on every title of this module: a title placed automatically is moved above
     # whatever of its axes (and insets, twins) reaches over the top, at the cost of their tight
     # boxes in every draw; nothing of these figures does.
     lab = _label(ds)
-    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9, y=1.0, pad=TITLE_PAD)
+    title = f"{text}  [{lab}]" if lab else text
+    fig = ax.get_figure()
+    w, h = fig.get_size_inches()
+    box = ax.get_position()
+    room = 2 * w * min(box.x0 + box.x1, 2 - box.x0 - box.x1) / 2  # centred: twice the nearer edge
+    longest = max(len(re.sub(r"\\[a-zA-Z]+|[$\\{}^_]", "", line)) for line in title.split("\n"))
+    if lab and longest * _TITLE_CHAR_IN > room:
+        title = f"{text}\n[{lab}]"
+    lines = title.count("\n") + 1
+    if lines > 1:  # room above the axes for the extra lines
+        top = fig.subplotpars.top - (lines - 1) * _TITLE_LINE_IN / h
+        if top < fig.subplotpars.top:
+            fig.subplots_adjust(top=top)
+    ax.set_title(title, fontsize=9, y=1.0, pad=TITLE_PAD)
 
 
 def _missing(ax: Axes, what: str) -> None:
@@ -887,9 +909,6 @@ def _ptheta_target(ds: xr.Dataset, n: int) -> tuple[np.ndarray, np.ndarray, str]
     return None
 
 
-PTHETA_MARGINS = Margins(nrows=2, hgap=0.35)
-
-
 def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     """Collapsed contact-angle law of the output grains against its protocol's own target.
 
@@ -911,7 +930,7 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 5.5), PTHETA_MARGINS)
+    fig = new_figure((6.0, 5.5), Margins(nrows=2, hgap=0.35))
     ax, ax_dev = fig.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     data = _xy(ds, "P_theta")
     if data is None:
@@ -943,7 +962,6 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         _missing(ax_dev, "the deviation (no target or error)")
         if target is None:  # on a line of its own: the title would run off the figure
             text += "\n(no target in this file for this protocol)"
-            PTHETA_MARGINS._replace(top=0.5).apply(fig)
     ax.set_xlim(th.min() - 0.5 * (th[1] - th[0]), th.max() + 0.5 * (th[1] - th[0]))
     ax.set_ylabel(r"$P_\theta(\theta)$ / fabric density")
     ax_dev.set_ylabel(r"(data $-$ target) / $\sigma$")

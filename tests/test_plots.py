@@ -325,14 +325,17 @@ def _layout_problems(fig, monkeypatch) -> list[str]:
 
 
 def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
-    """Every figure, of a complete and of a partial solution (missing-data notes, no target): each
+    """Every figure, of a complete and of a partial solution (missing-data notes, no target) and of
+    one with the longest titles (a non-converged msa-2 of a million grains): each
     title, axis and tick label and legend entry lies on the figure and clear of every other.  The
     check fails for the fixed margins made 0.1 in narrower (tick labels run off the edge)."""
     partial = solution.drop_vars(["P_theta_target", "P_theta_target_err", "C_F", "residual_lag", "ess"],
                                  errors="ignore")
+    long = solution.copy()  # the longest titles: the bracket goes on a second line
+    long.attrs.update(method="msa-2", fabric_protocol="paper", n_grains=1_000_000, converged=0)
     other = synthetic_solution("msa-1", seed=2)
-    figures = [(f"{lab} {fn.__name__}", fn(ds)) for lab, ds in (("full", solution), ("partial", partial))
-               for fn in SINGLE]
+    figures = [(f"{lab} {fn.__name__}", fn(ds)) for lab, ds in (("full", solution), ("partial", partial),
+                                                                ("long", long)) for fn in SINGLE]
     sty = plots._styles(["full", "msa-1"])
     figures += [(fn.__name__, fn({"full": solution, "msa-1": other}, sty))
                 for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
