@@ -821,7 +821,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 4.8), Margins(left=0.7, right=0.8))
+    fig = new_figure((6.0, 4.8), Margins(left=0.65, right=0.72))
     ax = fig.add_subplot()
     da = _var(ds, "C_F")
     if da is None or da.ndim != 2:
