@@ -21,8 +21,8 @@ backend is left alone.  They are laid out with fixed margins (:class:`Margins`,
 held by ``tests/test_plots.py``: no label off the figure or touching another)
 rather than by a layout engine, and drawn once per file: the main job's twenty
 figures take 0.34-0.47 of the time they took laid out by constrained layout
-(``python -m studies.figure_benchmark``, data/figure_benchmark.md).  Missing optional variables and missing or NaN fits
-are tolerated: the corresponding curve is skipped (a panel whose data are
+(``python -m studies.figure_benchmark``, data/figure_benchmark.md).  Missing
+optional variables and missing or NaN fits are tolerated: the corresponding curve is skipped (a panel whose data are
 absent says so in place of the plot).
 
 Paper figures reproduced: ``plot_pf`` (Fig. vectorPDF), ``plot_px``
@@ -76,7 +76,7 @@ def new_figure(figsize: tuple[float, float] = (6.0, 4.5),
     Without ``margins`` it is laid out by matplotlib's constrained layout when saved; with them
     (inches, see :class:`Margins`) its subplot grid has those fixed margins and gaps and no
     layout engine: the figures of this module, whose decorations are known in advance, are laid
-    out so (constrained layout measures every axis twice per save, a third of their time).
+    out so (constrained layout measures every axis twice per save).
     """
     fig = Figure(figsize=figsize, layout="constrained" if margins is None else None)
     FigureCanvasAgg(fig)
@@ -157,16 +157,16 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
 
 _SUPERSCRIPT = str.maketrans("-−0123456789", "⁻⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 _MATH_POWER = re.compile(r"^\$\\mathdefault\{([^$]*)\}\$$")
-#: log axes spanning more decades than this get no minor ticks (8 a decade would crowd them, and
-#: each tick is a few matplotlib artists: a third of a figure's drawing time on the semilog panels)
+#: log axes spanning more decades than this get no minor ticks: 8 a decade crowd them, and they were
+#: most of the ticks of a semilog panel (56-72 of ~80), each tick five matplotlib artists
 MINOR_TICK_DECADES = 4.0
 
 
 class _PlainLogFormatter(ticker.LogFormatterSciNotation):
     """matplotlib's log tick labels (10^-3, 2x10^-3) as plain text with Unicode superscripts.
 
-    The same labels at the same ticks; mathtext would parse every label afresh in every figure
-    (its cache holds 50), a quarter of the drawing time of a semilog figure.
+    The same labels at the same ticks; as mathtext each costs a pyparsing parse (several ms) in
+    every figure: 0.4-0.8 s of the 5.5 s of one solution's figures and the overlays.
     """
 
     def __call__(self, x, pos=None):
@@ -311,7 +311,8 @@ def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
     fig = ax.get_figure()
     w, h = fig.get_size_inches()
     box = ax.get_position()
-    room = 2 * w * min(box.x0 + box.x1, 2 - box.x0 - box.x1) / 2  # centred: twice the nearer edge
+    centre = (box.x0 + box.x1) / 2
+    room = 2 * w * min(centre, 1 - centre)  # inches: a centred title reaches both ways
     longest = max(len(re.sub(r"\\[a-zA-Z]+|[$\\{}^_]", "", line)) for line in title.split("\n"))
     if lab and longest * _TITLE_CHAR_IN > room:
         title = f"{text}\n[{lab}]"
