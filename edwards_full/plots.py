@@ -17,8 +17,12 @@ in it) and ``P_theta_err`` / ``P_theta_target_err`` (counts per bin), drawn as
 
 Figures are built as bare :class:`~matplotlib.figure.Figure` objects on an
 Agg canvas, so nothing is ever shown interactively and the caller's pyplot
-backend is left alone.  Missing optional variables and missing or NaN fits
-are tolerated: the corresponding curve is skipped (a panel whose data are
+backend is left alone.  They are laid out with fixed margins (:class:`Margins`,
+held by ``tests/test_plots.py``: no label off the figure or touching another)
+rather than by a layout engine, and drawn once per file: the main job's twenty
+figures take 0.34-0.47 of the time they took laid out by constrained layout
+(``python -m studies.figure_benchmark``, data/figure_benchmark.md).  Missing
+optional variables and missing or NaN fits are tolerated: the corresponding curve is skipped (a panel whose data are
 absent says so in place of the plot).
 
 Paper figures reproduced: ``plot_pf`` (Fig. vectorPDF), ``plot_px``
@@ -29,9 +33,10 @@ P_st), ``plot_cf`` (Fig. FMCondS1) and ``plot_overlay`` (Fig. compare).
 from __future__ import annotations
 
 import math
+import re
 from fractions import Fraction
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Iterable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 import xarray as xr
@@ -44,13 +49,18 @@ from . import observables as ob
 
 __all__ = [
     "plot_pf", "plot_px", "plot_pw", "plot_psi", "plot_pst", "plot_cf",
-    "plot_convergence", "plot_ptheta", "plot_solution", "plot_overlay", "new_figure", "save_figure",
+    "plot_convergence", "plot_ptheta", "plot_solution", "plot_overlay", "new_figure", "save_figure", "Margins",
 ]
 
 DPI = 120
 #: the formats figures are written in (``--format``)
 FORMATS = ("png", "pdf", "svg")
 PathLike = str | Path
+#: zlib level of PNG files: 3 writes them in 40 % of the time of PIL's default 6, 6 % larger
+#: (data/figure_benchmark.md)
+PNG_COMPRESS_LEVEL = 3
+#: points between an axes and its title: clear of a y tick label at the top of the axis
+TITLE_PAD = 8.0
 
 _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 
@@ -59,26 +69,133 @@ _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 # helpers
 # ----------------------------------------------------------------------------
 
-def new_figure(figsize: tuple[float, float] = (6.0, 4.5)) -> Figure:
-    """A bare Figure attached to an Agg canvas (no pyplot, nothing shown)."""
-    fig = Figure(figsize=figsize, layout="constrained")
+def new_figure(figsize: tuple[float, float] = (6.0, 4.5),
+               margins: Margins | None = None) -> Figure:
+    """A bare Figure attached to an Agg canvas (no pyplot, nothing shown).
+
+    Without ``margins`` it is laid out by matplotlib's constrained layout when saved; with them
+    (inches, see :class:`Margins`) its subplot grid has those fixed margins and gaps and no
+    layout engine: the figures of this module, whose decorations are known in advance, are laid
+    out so (constrained layout measures every axis twice per save).
+    """
+    fig = Figure(figsize=figsize, layout="constrained" if margins is None else None)
     FigureCanvasAgg(fig)
+    if margins is not None:
+        margins.apply(fig)
     return fig
+
+
+class Margins(NamedTuple):
+    """Fixed margins of a figure's subplot grid, in inches: the room of the tick labels, axis labels
+    and titles around it, and the gaps between its ``ncols`` columns and ``nrows`` rows."""
+
+    left: float = 0.75
+    right: float = 0.25
+    bottom: float = 0.55
+    top: float = 0.3
+    ncols: int = 1
+    wgap: float = 0.0
+    nrows: int = 1
+    hgap: float = 0.0
+
+    def apply(self, fig: Figure) -> None:
+        w, h = fig.get_size_inches()
+        cell_w = (w - self.left - self.right - (self.ncols - 1) * self.wgap) / self.ncols
+        cell_h = (h - self.bottom - self.top - (self.nrows - 1) * self.hgap) / self.nrows
+        fig.subplots_adjust(left=self.left / w, right=1 - self.right / w, bottom=self.bottom / h,
+                            top=1 - self.top / h, wspace=self.wgap / cell_w, hspace=self.hgap / cell_h)
+
+
+_MATHTEXT: dict[type, object] = {}
+
+
+def _share_mathtext(renderer) -> None:
+    """Let a renderer parse mathtext through the parser of the first renderer of its class.
+
+    Each renderer makes its own parser, and parses are cached per parser: every figure would
+    parse its labels afresh (pyparsing, several ms each: a sixth of the main job's figure time).
+    The cache is keyed by text, font properties and dpi, so one parser serves every figure."""
+    own = getattr(renderer, "mathtext_parser", None)
+    if own is not None:
+        renderer.mathtext_parser = _MATHTEXT.setdefault(type(renderer), own)
 
 
 def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) -> Figure:
     """Save ``fig`` if ``path`` is given, in its suffix's format (png without one), at ``dpi`` (default
-    :data:`DPI`; vector formats keep it for their raster parts), then release it."""
+    :data:`DPI`; vector formats keep it for their raster parts), then release it.
+
+    The figure is drawn once: its layout engine (``new_figure``'s constrained layout) is run here,
+    at the output dpi, and switched off for the draw that writes the file (``savefig`` with an
+    engine draws the whole figure twice, once to lay it out); the engine is put back afterwards,
+    so a later save lays the figure out afresh.  PNG is written at zlib level
+    :data:`PNG_COMPRESS_LEVEL`.
+    """
     if path is not None:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         fmt = path.suffix.lstrip(".").lower() or "png"
         if fmt not in FORMATS:
             raise ValueError(f"figure format {fmt!r} of {path}: use one of {', '.join(FORMATS)}")
-        fig.savefig(path, dpi=DPI if dpi is None else dpi, format=fmt)
+        dpi = DPI if dpi is None else dpi
+        engine = fig.get_layout_engine()
+        fig.set_dpi(dpi)  # lay out and draw with the text extents of the output (savefig sets this dpi)
+        if fmt == "png" and isinstance(fig.canvas, FigureCanvasAgg):
+            _share_mathtext(fig.canvas.get_renderer())  # the renderer savefig reuses: same size, dpi
+        if engine is not None:
+            engine.execute(fig)
+            fig.set_layout_engine(None)
+        try:
+            fig.savefig(path, dpi=dpi, format=fmt,
+                        **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}))
+        finally:
+            if engine is not None:
+                fig.set_layout_engine(engine)
         # "closing": a bare Figure is not registered with pyplot, so there is no
         # window or global state to release; it is freed with its last reference.
     return fig
+
+
+_SUPERSCRIPT = str.maketrans("-−0123456789", "⁻⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_MATH_POWER = re.compile(r"^\$\\mathdefault\{([^$]*)\}\$$")
+#: log axes spanning more decades than this get no minor ticks: 8 a decade crowd them, and they were
+#: most of the ticks of a semilog panel (56-72 of ~80), each tick five matplotlib artists
+MINOR_TICK_DECADES = 4.0
+
+
+class _PlainLogFormatter(ticker.LogFormatterSciNotation):
+    """matplotlib's log tick labels (10^-3, 2x10^-3) as plain text with Unicode superscripts.
+
+    The same labels at the same ticks; as mathtext each costs a pyparsing parse (several ms) in
+    every figure: 0.4-0.8 s of the 5.5 s of one solution's figures and the overlays.
+    """
+
+    def __call__(self, x, pos=None):
+        label = super().__call__(x, pos)
+        m = _MATH_POWER.match(label)
+        if m is None:
+            return label
+        text = m.group(1).replace(r"\times", "×")
+        return re.sub(r"\^\{([^}]*)\}", lambda g: g.group(1).translate(_SUPERSCRIPT), text)
+
+
+def _finish(fig: Figure) -> Figure:
+    """Cheaper ticks on a figure of this module, before it is saved: log axes labelled in plain text
+    (:class:`_PlainLogFormatter`) and without minor ticks beyond :data:`MINOR_TICK_DECADES`."""
+    for ax in [a for top in fig.axes for a in (top, *top.child_axes)]:
+        for axis, lim in ((ax.xaxis, ax.get_xlim), (ax.yaxis, ax.get_ylim)):
+            if axis.get_scale() != "log":
+                continue
+            for fmt in (axis.get_major_formatter(), axis.get_minor_formatter()):
+                if type(fmt) is ticker.LogFormatterSciNotation:  # the default: relabel it in place
+                    fmt.__class__ = _PlainLogFormatter  # (a subclass without state of its own)
+            lo, hi = sorted(lim())
+            if lo > 0 and math.log10(hi / lo) > MINOR_TICK_DECADES:
+                axis.set_minor_locator(ticker.NullLocator())
+    return fig
+
+
+def _done(fig: Figure, path: PathLike | None) -> Figure:
+    return save_figure(_finish(fig), path)
 
 
 def _var(ds: xr.Dataset, name: str) -> xr.DataArray | None:
@@ -176,9 +293,35 @@ def _label(ds: xr.Dataset) -> str:
     return ", ".join(parts)
 
 
+#: inches per character of a 9 pt title (DejaVu Sans: digits 0.64 em, lower case ~0.55 em; the main job's
+#: titles average 0.069), a little generous: it only decides whether a title goes on two lines
+_TITLE_CHAR_IN = 0.072
+_TITLE_LINE_IN = 9 * 1.2 / 72
+
+
 def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
+    """Title ``text  [method, fabric, N]``; the bracket on a line of its own where the title would
+    run off the figure (fixed margins: nothing else makes room for it), the top margin grown to
+    hold every line."""
+    # y = 1.0 here and on every title of this module: a title placed automatically is moved above
+    # whatever of its axes (and insets, twins) reaches over the top, at the cost of their tight
+    # boxes in every draw; nothing of these figures does.
     lab = _label(ds)
-    ax.set_title(f"{text}  [{lab}]" if lab else text, fontsize=9)
+    title = f"{text}  [{lab}]" if lab else text
+    fig = ax.get_figure()
+    w, h = fig.get_size_inches()
+    box = ax.get_position()
+    centre = (box.x0 + box.x1) / 2
+    room = 2 * w * min(centre, 1 - centre)  # inches: a centred title reaches both ways
+    longest = max(len(re.sub(r"\\[a-zA-Z]+|[$\\{}^_]", "", line)) for line in title.split("\n"))
+    if lab and longest * _TITLE_CHAR_IN > room:
+        title = f"{text}\n[{lab}]"
+    lines = title.count("\n") + 1
+    if lines > 1:  # room above the axes for the extra lines
+        top = fig.subplotpars.top - (lines - 1) * _TITLE_LINE_IN / h
+        if top < fig.subplotpars.top:
+            fig.subplots_adjust(top=top)
+    ax.set_title(title, fontsize=9, y=1.0, pad=TITLE_PAD)
 
 
 def _missing(ax: Axes, what: str) -> None:
@@ -384,13 +527,13 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((11.0, 4.5))
+    fig = new_figure((11.0, 4.5), Margins(left=0.7, ncols=2, wgap=0.85))
     ax, ax_log = fig.subplots(1, 2)
     data = _xy(ds, "P_f")
     if data is None:
         _missing(ax, "P_f")
         _missing(ax_log, "P_f")
-        return save_figure(fig, path)
+        return _done(fig, path)
     f, P = data
     fit = _params(ds, ("fit_chicago_a", "fit_chicago_b", "fit_chicago_c", "fit_chicago_d"))
     ff = np.linspace(0.0, f.max(), 400)
@@ -420,8 +563,8 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_log.legend(fontsize=7, loc="upper right", frameon=False)
     _pf_inset(ax, f, P, ds, fit)
     _title(ax, ds, "Contact force magnitude")
-    ax_log.set_title("semilog: the tail", fontsize=9)
-    return save_figure(fig, path)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0, pad=TITLE_PAD)
+    return _done(fig, path)
 
 
 def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -442,12 +585,12 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     data = _xy(ds, "P_fx")
     if data is None:
         _missing(ax, "P_fx")
-        return save_figure(fig, path)
+        return _done(fig, path)
     fx, P = data
     curves: list[tuple[np.ndarray, np.ndarray, str, str, str]] = []
     x0 = float(fx.min()) if fx.min() > 0 else 0.25 * float(np.min(_widths(fx)))
@@ -499,7 +642,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_xlim(0, fx.max())
     ax.legend(fontsize=7, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian force component")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _pw_rows(ds: xr.Dataset) -> list[tuple[float, np.ndarray, np.ndarray]]:
@@ -532,12 +675,12 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     rows = _pw_rows(ds)
     if not rows:
         _missing(ax, "P_w")
-        return save_figure(fig, path)
+        return _done(fig, path)
     for phi, w, P in rows:
         ax.semilogy(w, _positive(P), _rotation_style(phi), color="k", lw=1.2,
                     label=f"rotation {_rotation_label(phi)}")
@@ -554,7 +697,7 @@ def plot_pw(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_ylabel(r"$P_w(w)$")
     ax.legend(fontsize=8, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian load per grain")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -572,7 +715,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     data = _xy(ds, "Psi_bar_density")
     if data is None:
@@ -583,7 +726,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
             data = (s, y / norm) if norm > 0 else None
     if data is None:
         _missing(ax, "Psi_bar")
-        return save_figure(fig, path)
+        return _done(fig, path)
     s, y = data
     ax.plot(s, y, "o", ms=3, color="k", mfc="none", label=r"$\overline{\Psi}_s(s)$, unit integral")
     c = _scalar(ds, "fit_psi_c")
@@ -597,7 +740,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_ylabel(r"$\overline{\Psi}_s(s)$ (normalised)")
     ax.legend(fontsize=8, loc="upper right", frameon=False)
     _title(ax, ds, "Grain factor")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _pst_fit(ds: xr.Dataset) -> tuple[float, float, float, float] | None:
@@ -621,13 +764,13 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((10.0, 4.5))
+    fig = new_figure((10.0, 4.5), Margins(left=0.7, ncols=2, wgap=1.0, nrows=2, hgap=0.6))
     arr = _pst_arrays(ds)
     if arr is None:
         _missing(fig.add_subplot(), "P_st")
-        return save_figure(fig, path)
+        return _done(fig, path)
     s, t, P = arr
-    gs = fig.add_gridspec(2, 2, width_ratios=(1.15, 1.0))
+    gs = fig.add_gridspec(2, 2, width_ratios=(1.5, 1.0))
     ax_img = fig.add_subplot(gs[:, 0])
     ax_t = fig.add_subplot(gs[0, 1])
     ax_s = fig.add_subplot(gs[1, 1])
@@ -663,7 +806,7 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_s.set_ylim(bottom=0)
     for a in (ax_t, ax_s):
         a.legend(fontsize=7, frameon=False)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -679,12 +822,12 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 4.8))
+    fig = new_figure((6.0, 4.8), Margins(left=0.65, right=0.72))
     ax = fig.add_subplot()
     da = _var(ds, "C_F")
     if da is None or da.ndim != 2:
         _missing(ax, "C_F")
-        return save_figure(fig, path)
+        return _done(fig, path)
     sdim = "s_c" if "s_c" in da.dims else da.dims[0]
     fdim = "F1" if "F1" in da.dims else da.dims[1]
     da = da.transpose(sdim, fdim)
@@ -696,7 +839,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax.set_xlabel("$s$")
     ax.set_ylabel("$F_1$")
     _title(ax, ds, r"Force on contact 1 given $s$, $t = 1$")
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
@@ -713,7 +856,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure()
+    fig = new_figure(margins=Margins(right=0.75))
     ax = fig.add_subplot()
     styles = (("residual", "-o", "C0", "residual"),
               ("residual_lag", "-s", "C1", "lag residual"),
@@ -738,7 +881,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         handles, labels = handles + h2, labels + l2
     if not drawn and ess is None:
         _missing(ax, "convergence history")
-        return save_figure(fig, path)
+        return _done(fig, path)
     if drawn:
         _log_ylim(ax, *drawn, pad=2.0)
     ax.set_xlabel("iteration")
@@ -749,7 +892,7 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     if wt is not None and np.isfinite(wt[1]).any():
         text += f" ({np.nanmax(wt[1]):.3g} s)"
     _title(ax, ds, text)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 def _ptheta_target(ds: xr.Dataset, n: int) -> tuple[np.ndarray, np.ndarray, str] | None:
@@ -788,12 +931,12 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure((6.0, 5.5))
+    fig = new_figure((6.0, 5.5), Margins(nrows=2, hgap=0.35))
     ax, ax_dev = fig.subplots(2, 1, sharex=True, height_ratios=(2.2, 1.0))
     data = _xy(ds, "P_theta")
     if data is None:
         _missing(ax, "P_theta")
-        return save_figure(fig, path)
+        return _done(fig, path)
     th, y = data
     err = _xy(ds, "P_theta_err")
     e = err[1] if err is not None and err[1].size == y.size else None
@@ -814,18 +957,19 @@ def plot_ptheta(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         ax_dev.plot(th[ok], z[ok], "o", ms=3, color="k", mfc="none")
         ax_dev.set_ylim(-max(4.0, 1.2 * np.nanmax(np.abs(z))), max(4.0, 1.2 * np.nanmax(np.abs(z))))
         chi2 = float(np.sum(z[ok] ** 2)) / max(int(ok.sum()), 1)
-        ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins", fontsize=8)
+        ax_dev.set_title(rf"against the target: $\chi^2$/dof = {chi2:.2f} over {int(ok.sum())} bins",
+                         fontsize=8, y=1.0, pad=TITLE_PAD)
     else:
         _missing(ax_dev, "the deviation (no target or error)")
-        if target is None:
-            text += " (no target in this file for this protocol)"
+        if target is None:  # on a line of its own: the title would run off the figure
+            text += "\n(no target in this file for this protocol)"
     ax.set_xlim(th.min() - 0.5 * (th[1] - th[0]), th.max() + 0.5 * (th[1] - th[0]))
     ax.set_ylabel(r"$P_\theta(\theta)$ / fabric density")
     ax_dev.set_ylabel(r"(data $-$ target) / $\sigma$")
     ax_dev.set_xlabel(r"reduced contact angle $\theta$ (rad)")
     ax.legend(fontsize=7, loc="best", frameon=False)
     _title(ax, ds, text)
-    return save_figure(fig, path)
+    return _done(fig, path)
 
 
 _SOLUTION_FIGURES = (
@@ -912,14 +1056,14 @@ def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike, fmt: str 
     paths: list[Path] = []
     for name, figure in (("pf", _overlay_pf), ("px", _overlay_px), ("pw", _overlay_pw), ("pst", _overlay_pst)):
         paths.append(outdir / f"overlay_{name}.{fmt}")
-        save_figure(figure(datasets, sty), paths[-1], dpi)
+        save_figure(_finish(figure(datasets, sty)), paths[-1], dpi)
     return paths
 
 
 def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_f, linear with log-log inset, and semilog (the tail, where full and MSA differ), each with its
     +-2 sigma Monte Carlo band (a figure of :func:`plot_overlay`)."""
-    fig = new_figure((11.0, 4.5))
+    fig = new_figure((11.0, 4.5), Margins(left=0.7, ncols=2, wgap=0.85))
     ax, ax_log = fig.subplots(1, 2)
     ax_log.set_yscale("log")
     ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
@@ -956,14 +1100,14 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     for a in (ax, ax_log):
         a.set_xlabel(r"$f = F/\langle F\rangle$")
         a.set_ylabel(r"$P_f(f)$")
-    ax.set_title("Contact force magnitude: comparison", fontsize=9)
-    ax_log.set_title("semilog: the tail", fontsize=9)
+    ax.set_title("Contact force magnitude: comparison", fontsize=9, y=1.0, pad=TITLE_PAD)
+    ax_log.set_title("semilog: the tail", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig
 
 
 def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_x, semilog (a figure of :func:`plot_overlay`)."""
-    fig = new_figure()
+    fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     ys, xmax = [], 0.0
     for lab, ds in datasets.items():
@@ -981,7 +1125,7 @@ def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         ax.legend(fontsize=8, loc="upper right", frameon=False)
     ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
     ax.set_ylabel(r"$P_x(f_x)$")
-    ax.set_title("Cartesian force component: comparison", fontsize=9)
+    ax.set_title("Cartesian force component: comparison", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig
 
 
@@ -990,7 +1134,7 @@ def _overlay_pw(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     rows = {lab: _pw_rows(ds) for lab, ds in datasets.items()}
     ref = next((r for r in rows.values() if r), [])
     rotations = [phi for phi, _, _ in ref] or [0.0]
-    fig = new_figure((4.0 * len(rotations), 4.0))
+    fig = new_figure((4.0 * len(rotations), 4.0), Margins(ncols=len(rotations), wgap=0.55))
     axes = fig.subplots(1, len(rotations), squeeze=False)[0]
     for ax, phi in zip(axes, rotations):
         ys = []
@@ -1009,14 +1153,14 @@ def _overlay_pw(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         else:
             _missing(ax, "P_w")
         ax.set_xlabel(r"$w/\langle w\rangle$")
-        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9)
+        ax.set_title(f"rotation {_rotation_label(phi)}", fontsize=9, y=1.0, pad=TITLE_PAD)
     axes[0].set_ylabel(r"$P_w(w)$")
     return fig
 
 
 def _overlay_pst(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     """P_st marginals (a figure of :func:`plot_overlay`)."""
-    fig = new_figure((10.0, 4.0))
+    fig = new_figure((10.0, 4.0), Margins(ncols=2, wgap=0.85))
     ax_t, ax_s = fig.subplots(1, 2)
     yts = []
     for lab, ds in datasets.items():
@@ -1039,6 +1183,6 @@ def _overlay_pst(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     ax_t.set_ylabel(r"$\int P_{st}\,ds$")
     ax_s.set_xlabel("$s$")
     ax_s.set_ylabel(r"$\int P_{st}\,dt$")
-    ax_t.set_title("(a) t marginal", fontsize=9)
-    ax_s.set_title("(b) s marginal", fontsize=9)
+    ax_t.set_title("(a) t marginal", fontsize=9, y=1.0, pad=TITLE_PAD)
+    ax_s.set_title("(b) s marginal", fontsize=9, y=1.0, pad=TITLE_PAD)
     return fig
