@@ -39,7 +39,8 @@ def _figures(plots):
     return single + overlay
 
 
-def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Path) -> dict:
+def _load(paths: list[Path]):
+    """(the plots module, seconds its import took, the solutions by method)."""
     t0 = time.perf_counter()
     from edwards_full import plots  # matplotlib with it
     import_s = time.perf_counter() - t0
@@ -49,6 +50,11 @@ def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Pa
     for p in paths:
         ds = read(p)
         datasets[str(ds.attrs.get("method", p.stem))] = ds
+    return plots, import_s, datasets
+
+
+def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Path) -> dict:
+    plots, import_s, datasets = _load(paths)
     sty = plots._styles(datasets)
     rows: dict[tuple[str, str], list[tuple[float, float, int]]] = {}
     cpu = []  # CPU seconds of each repeat: on a shared machine wall time also counts others' work
@@ -76,15 +82,7 @@ def run(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Pa
 
 
 def run_job(paths: list[Path], repeats: int, fmt: str, dpi: float | None, outdir: Path) -> dict:
-    t0 = time.perf_counter()
-    from edwards_full import plots
-    import_s = time.perf_counter() - t0
-    from edwards_full.io import read
-
-    datasets = {}
-    for p in paths:
-        ds = read(p)
-        datasets[str(ds.attrs.get("method", p.stem))] = ds
+    plots, import_s, datasets = _load(paths)
     calls = [(f"plot_solution({lab})", lambda d, lab=lab, ds=ds: plots.plot_solution(ds, d / f"figures_{lab}", fmt, dpi))
              for lab, ds in datasets.items()]
     calls.append(("plot_overlay", lambda d: plots.plot_overlay(datasets, d / "figures_overlay", fmt, dpi)))
