@@ -24,7 +24,9 @@ What is here:
   the slice point from counter streams, forces, log weights, loads; no tilt), :func:`z_log_weights`
   (the same from draws made by the generator: under a tilt), :func:`z_bin` (pass 2);
 - the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
-- the driver's residual: :func:`force_halves_histogram`; a solution's contact laws: :func:`contact_histogram`;
+- the driver's residual: :func:`force_halves_histogram`; a solution's outputs: :func:`contact_histogram`
+  (P_f, P_x), :func:`load_histogram` (P_w), :func:`uniform_histogram` (any weighted histogram on uniform
+  bins), :func:`thin_columns` (the systematic thinning of the pooled candidates);
 - the sampler's statistics: :func:`compiled_twin` pairs each with its compiled pass.
 """
 from __future__ import annotations

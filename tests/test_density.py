@@ -193,3 +193,25 @@ def test_bad_inputs_are_refused():
         estimate_density(np.array([1.0, 2.0]), None, np.zeros(2), ISO)
     with pytest.raises(ValueError, match="path"):
         estimate_density(np.array([1.0, 2.0]), None, None, ISO, path="fft")
+
+
+def test_uniform_histograms_equal_numpys():
+    """density.uniform_histogram / uniform_histogram_2d bin by arithmetic what np.histogram / histogram2d bin
+    by search: equal sums (to the order of addition), the right edge in the last bin, outside values and
+    NaN dropped, and non-uniform edges refused (a bin off by one moves a count by a whole weight)."""
+    from edwards_full.density import uniform_histogram, uniform_histogram_2d
+
+    rng = np.random.default_rng(21)
+    x = np.concatenate([rng.normal(1.0, 1.0, 30_000), [3.0, -1.0, 9.0, np.nan]])  # 3.0: the right edge
+    y = np.concatenate([rng.exponential(size=30_000), [0.5, 0.5, 0.5, 0.5]])
+    w = rng.random(x.size)
+    ok = np.isfinite(x)
+    ex, ey = np.linspace(-1.0, 3.0, 41), np.linspace(0.0, 4.0, 21)
+    np.testing.assert_allclose(uniform_histogram(x, w, ex), np.histogram(x[ok], ex, weights=w[ok])[0], rtol=1e-12)
+    np.testing.assert_array_equal(uniform_histogram(x, None, ex), np.histogram(x[ok], ex)[0])
+    np.testing.assert_allclose(uniform_histogram(2.0 * x, w, ex, scale=2.0),
+                               np.histogram(x[ok], ex, weights=w[ok])[0], rtol=1e-12)
+    H, _, _ = np.histogram2d(x[ok], y[ok], bins=[ex, ey], weights=w[ok])
+    np.testing.assert_allclose(uniform_histogram_2d(x, y, w, ex, ey), H, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="uniform"):
+        uniform_histogram(x, w, np.array([0.0, 1.0, 3.0]))
