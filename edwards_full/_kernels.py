@@ -302,14 +302,15 @@ def bin_contacts(s, t, W, c, d, rows, inv_scale, inv_dx, n_x, hist_out, sums_out
 
 
 @_serial
-def sort_order(x, lo, hi, order_out, count, max_bucket):  # pragma: no cover - compiled
+def sort_order(x, lo, hi, order_out, count, max_shifts):  # pragma: no cover - compiled
     """The order that sorts ``x`` (all within [lo, hi]) ascending, by one bucket pass: ``order_out`` (m,).
 
     One bucket per value (``count`` (m + 1,) int64 scratch), then an insertion sort within each
     bucket (about one element): O(m) against argsort's O(m log m).  Equal values keep their input
-    order; for distinct values the order is the only one, argsort's.  False, with nothing sorted,
-    where a bucket holds more than ``max_bucket`` values (a law whose far tail stretches [lo, hi]:
-    the insertion sorts would cost O(m^2)); True otherwise.
+    order; for distinct values the order is the only one, argsort's.  False, the order unfinished,
+    once the insertion sorts have moved more than ``max_shifts`` values (a law whose far tail
+    stretches [lo, hi] crowds distinct values into a few buckets: O(m^2); equal values cost no
+    shift); True otherwise.
     """
     m = x.size
     scale = m / (hi - lo)
@@ -318,8 +319,6 @@ def sort_order(x, lo, hi, order_out, count, max_bucket):  # pragma: no cover - c
         b = int((x[i] - lo) * scale)
         b = min(max(b, 0), m - 1)
         count[b + 1] += 1
-        if count[b + 1] > max_bucket:
-            return False
     for b in range(m):
         count[b + 1] += count[b]
     for i in range(m):
@@ -329,6 +328,7 @@ def sort_order(x, lo, hi, order_out, count, max_bucket):  # pragma: no cover - c
         count[b] += 1
     # count[b] is now the end of bucket b; its start is the previous bucket's end
     start = 0
+    shifts = 0
     for b in range(m):
         end = count[b]
         for p in range(start + 1, end):  # insertion sort of the bucket
@@ -339,6 +339,9 @@ def sort_order(x, lo, hi, order_out, count, max_bucket):  # pragma: no cover - c
                 order_out[q + 1] = order_out[q]
                 q -= 1
             order_out[q + 1] = v
+            shifts += p - 1 - q
+            if shifts > max_shifts:
+                return False
         start = end
     return True
 

@@ -219,20 +219,21 @@ def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
     Compiled: one bucket pass (O(m)); equal values may come in another order than argsort's,
     which changes nothing where equal keys carry equal data (the MSTE's pool: a tie is the same
-    contacts drawn twice).  Where the values crowd a few buckets (a runaway tail stretching
-    [lo, hi]: more than :data:`SORT_MAX_BUCKET` in one) the bucket pass gives up and argsort sorts.
+    contacts drawn twice).  Where distinct values crowd a few buckets (a runaway tail stretching
+    [lo, hi]) the insertion sorts would be quadratic: past :data:`SORT_MAX_SHIFTS` moves a value the
+    bucket pass gives up and argsort sorts.
     """
     x = np.ascontiguousarray(x, dtype=float)
     if compiled() and x.size > 1 and hi > lo and np.isfinite(hi - lo):  # else (one value, NaN) argsort's
         order = np.empty(x.size, dtype=np.intp)
         if _kernels.sort_order(x, float(lo), float(hi), order, np.empty(x.size + 1, dtype=np.int64),
-                               SORT_MAX_BUCKET):
+                               SORT_MAX_SHIFTS * x.size):
             return order
     return np.argsort(x)
 
 
-#: the most values one bucket of the compiled :func:`sort_order` takes before it hands over to argsort
-SORT_MAX_BUCKET = 64
+#: insertion-sort moves a value the compiled :func:`sort_order` makes before it hands over to argsort
+SORT_MAX_SHIFTS = 16
 
 
 def msa_pool(X: np.ndarray, Y: np.ndarray, m: int, key: int, shared: bool) -> tuple[np.ndarray, ...]:

@@ -361,7 +361,7 @@ def test_thinning_compiled_is_numpy_and_systematic(monkeypatch):
 @pytest.mark.parametrize("tail", [False, True])
 def test_sort_order_is_argsorts_with_and_without_a_runaway_tail(tail, monkeypatch):
     """The bucket pass sorts as argsort does; a far outlier crowds every value into a few buckets, where
-    it must hand over to argsort (its insertion sorts would be quadratic) and still sort."""
+    it must hand over to argsort (its insertion sorts would be quadratic) and still sort; ties must not."""
     from edwards_full import kernels
 
     monkeypatch.setattr(_kernels, "ENABLED", True)
@@ -372,7 +372,13 @@ def test_sort_order_is_argsorts_with_and_without_a_runaway_tail(tail, monkeypatc
     np.testing.assert_array_equal(order, np.argsort(x))
     count = np.empty(x.size + 1, dtype=np.int64)
     assert _kernels.sort_order(x, float(x.min()), float(x.max()), np.empty(x.size, dtype=np.intp), count,
-                               kernels.SORT_MAX_BUCKET) is (not tail)
+                               kernels.SORT_MAX_SHIFTS * x.size) is (not tail)
+    # ties cost the insertion sorts nothing: 1000 copies of each of 50 values still take the bucket pass
+    ties = np.repeat(np.random.default_rng(9).random(50), 1000)
+    assert _kernels.sort_order(ties, float(ties.min()), float(ties.max()), np.empty(ties.size, dtype=np.intp),
+                               np.empty(ties.size + 1, dtype=np.int64), kernels.SORT_MAX_SHIFTS * ties.size)
+    np.testing.assert_array_equal(ties[kernels.sort_order(ties, float(ties.min()), float(ties.max()))],
+                                  np.sort(ties))
 
 
 def test_load_histogram_compiled_matches_numpy_and_the_rotated_loads(monkeypatch):
