@@ -91,9 +91,10 @@ def main(argv=None) -> int:
     ap.add_argument("--records", default=None,
                     help="write each solution's fixed-point record (P_f, scalars) here, as JSON, to compare later")
     args = ap.parse_args(argv)
-    with warnings.catch_warnings():  # warm-up: compile the kernels (cached afterwards) outside the timing
+    with warnings.catch_warnings():  # warm-up: compile (or load) every method's kernels outside the timing
         warnings.simplefilter("ignore")
-        solve(Scene(), SolverConfig(method="full", n_grains=500, max_iter=2, min_iter=1), seed=0)
+        for method in ("msa-1", "msa-2", "full"):
+            solve(Scene(), SolverConfig(method=method, n_grains=500, max_iter=2, min_iter=1), seed=0)
     rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
             bench("full", args.grains, args.seed, k=args.k)]
     if args.plain:  # the same full solve without the Aitken jumps of the burn-in
