@@ -346,6 +346,30 @@ def sort_order(x, lo, hi, order_out, count, max_shifts):  # pragma: no cover - c
     return True
 
 
+@_serial
+def sorted_search(a, v_sorted, order, right, out):  # pragma: no cover - compiled
+    """``out[order] = searchsorted(a, v_sorted, side)`` for ``v_sorted`` ascending, by one merge pass.
+
+    ``a`` (m,) ascending; ``side`` "right" where ``right``, else "left"; a NaN query goes past the end
+    (numpy's order).  O(m + n) against the n binary searches' O(n log m).
+    """
+    m = a.size
+    j = 0
+    for p in range(order.size):
+        i = order[p]
+        x = v_sorted[p]
+        if x != x:
+            out[i] = m
+            continue
+        if right:
+            while j < m and a[j] <= x:
+                j += 1
+        else:
+            while j < m and a[j] < x:
+                j += 1
+        out[i] = j
+
+
 @_jit
 def weighted_force_sums(s, t, W, c, d, sum_out):  # pragma: no cover - compiled
     """sum over candidates of W t G (G = sum_beta g_beta) per grain block: ``sum_out`` (BLOCKS,)."""

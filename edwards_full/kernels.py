@@ -23,7 +23,8 @@ What is here:
 - the coordination mix (``full-z``), one z-block at a time: :func:`z_fused_candidates` (draws of u and of
   the slice point from counter streams, forces, log weights, loads; no tilt), :func:`z_log_weights`
   (the same from draws made by the generator: under a tilt), :func:`z_bin` (pass 2);
-- the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order);
+- the MSTE: :func:`msa_pool` (the attempted loads), :func:`sort_order` (their order),
+  :func:`sorted_search` (the grains' intervals in it);
 - the driver's residual: :func:`force_halves_histogram`; a solution's outputs: :func:`contact_histogram`
   (P_f, P_x), :func:`load_histogram` (P_w), :func:`uniform_histogram` (any weighted histogram on uniform
   bins), :func:`thin_columns` (the systematic thinning of the pooled candidates);
@@ -52,7 +53,7 @@ __all__ = ["compiled", "available", "single_thread", "concurrent_calls_safe", "c
            "weighted_moments", "sort_order", "counter_uniform", "z_log_weights", "z_fused_candidates", "z_bin",
            "fused_candidates", "bin_step", "msa_pool", "FixedGrains", "candidates_pass", "bin_candidates", "force_halves_histogram",
            "contact_histogram", "contact_values", "contact_maps",
-           "uniform_histogram", "thin_columns", "load_histogram"]
+           "uniform_histogram", "thin_columns", "load_histogram", "sorted_search"]
 
 #: grain blocks of the compiled histogram reductions (fixed: thread-count independent sums)
 BLOCKS = _kernels.BLOCKS
@@ -230,6 +231,34 @@ def sort_order(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
                                SORT_MAX_SHIFTS * x.size):
             return order
     return np.argsort(x)
+
+
+def sorted_search(a: np.ndarray, v_sorted: np.ndarray, order: np.ndarray, side: str) -> np.ndarray:
+    """``out`` with ``out[order] = np.searchsorted(a, v_sorted, side)`` (the MSTE's interval bounds: the
+    queries sorted once a solve, ``order`` where each goes back).
+
+    Compiled: one merge pass of ``a`` and ``v_sorted`` (the same indices); numpy: searchsorted.
+
+    Parameters
+    ----------
+    a : ndarray, shape (m,)
+        Ascending.
+    v_sorted : ndarray, shape (n,)
+        Ascending (NaN last).
+    order : ndarray of int, shape (n,)
+        The position of each query in the output.
+    side : {"left", "right"}
+
+    Returns
+    -------
+    ndarray of int, shape (n,)
+    """
+    out = np.empty(v_sorted.size, dtype=np.intp)
+    if compiled():
+        _kernels.sorted_search(_c(a), _c(v_sorted), _c(order), side == "right", out)
+        return out
+    out[order] = np.searchsorted(a, v_sorted, side=side)
+    return out
 
 
 #: insertion-sort moves a value the compiled :func:`sort_order` makes before it hands over to argsort

@@ -235,18 +235,18 @@ class MSASolver(Solver):
         all), shape (n,).
 
         The queries go in ascending order (the grains' orders, fixed for the solve): a sorted
-        search stays in cache, 10 times faster than 250 000 random binary searches in 10^6.
+        search stays in cache, 10 times faster than 250 000 random binary searches in 10^6, and
+        compiled it is one merge pass of the two (:func:`edwards_full.kernels.sorted_search`).
         """
         n = self.statics.n if n is None else n
         st = self.statics if n == self.statics.n else self._prefix(n)
         orders = getattr(self, "_bound_orders", None)
         if orders is None or orders[0] != n:
-            self._bound_orders = orders = (n, np.argsort(st.s_lo), np.argsort(st.s_hi))
-        _, o_lo, o_hi = orders
-        lo, hi = np.empty(st.n, dtype=np.intp), np.empty(st.n, dtype=np.intp)
-        lo[o_lo] = np.searchsorted(s_pool, st.s_lo[o_lo], side="left")
-        hi[o_hi] = np.searchsorted(s_pool, st.s_hi[o_hi], side="right")
-        return lo, hi
+            o_lo, o_hi = np.argsort(st.s_lo), np.argsort(st.s_hi)
+            self._bound_orders = orders = (n, o_lo, st.s_lo[o_lo], o_hi, st.s_hi[o_hi])
+        _, o_lo, lo_sorted, o_hi, hi_sorted = orders
+        return (kernels.sorted_search(s_pool, lo_sorted, o_lo, "left"),
+                kernels.sorted_search(s_pool, hi_sorted, o_hi, "right"))
 
     # -- a burn-in on the first grains (the driver's stage; exact protocol only) -------------------
     @property

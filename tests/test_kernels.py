@@ -401,3 +401,19 @@ def test_load_histogram_compiled_matches_numpy_and_the_rotated_loads(monkeypatch
         ref, _ = np.histogram(w / scale, bins=edges, weights=g.weight)
         np.testing.assert_allclose(out[True], out[False], rtol=1e-12, atol=1e-15)
         np.testing.assert_allclose(out[True], ref, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_sorted_search_is_searchsorted(side, monkeypatch):
+    """The MSTE's interval bounds by one merge pass: numpy's indices exactly, ties (a query equal to pool
+    values: left and right differ), queries outside the pool and NaN included."""
+    from edwards_full import kernels
+
+    rng = np.random.default_rng(10)
+    a = np.sort(np.round(rng.uniform(-1.0, 1.0, 5000), 3))   # rounded: many equal values
+    v = np.concatenate([np.round(rng.uniform(-1.2, 1.2, 3000), 3), [np.nan, -5.0, 5.0]])
+    order = np.argsort(v)
+    expect = np.searchsorted(a, v, side=side)
+    for enabled in (True, False):
+        monkeypatch.setattr(_kernels, "ENABLED", enabled)
+        np.testing.assert_array_equal(kernels.sorted_search(a, v[order], order, side), expect)
