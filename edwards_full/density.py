@@ -36,7 +36,7 @@ from .scene import Symmetry
 from .weights import kish_ess
 
 __all__ = ["GridSpec", "DensityEstimate", "ContactBinner", "estimate_density", "kish_ess", "boundary_kde_1d",
-           "boundary_kde_bandwidth", "reflected_smooth", "scaled_boundary_kde", "uniform_histogram", "uniform_histogram_2d"]
+           "boundary_kde_bandwidth", "kde_of_histogram", "reflected_smooth", "scaled_boundary_kde", "uniform_histogram", "uniform_histogram_2d"]
 
 
 @dataclass
@@ -626,11 +626,35 @@ def scaled_boundary_kde(values: np.ndarray, weights: np.ndarray, edges: np.ndarr
     h : float
         The bandwidth, in units of ``scale``.
     """
-    dx = float(edges[1] - edges[0])
-    hist = uniform_histogram(values, weights, edges, scale) / (float(np.sum(weights)) * dx)
     sub = _subsample_for_bandwidth(values.size)
-    h = boundary_kde_bandwidth(values[sub] / scale, weights[sub], edges, bandwidth_factor, kish_ess(weights))
-    return reflected_smooth(hist, h, dx), h
+    return kde_of_histogram(uniform_histogram(values, weights, edges, scale), float(np.sum(weights)),
+                            values[sub] / scale, weights[sub], edges, bandwidth_factor, kish_ess(weights))
+
+
+def kde_of_histogram(hist: np.ndarray, total_weight: float, sub_values: np.ndarray, sub_weights: np.ndarray,
+                     edges: np.ndarray, bandwidth_factor: float, n_eff: float) -> tuple[np.ndarray, float]:
+    """The boundary KDE's last steps from its weighted histogram: Scott's bandwidth on the sample's
+    strided subsample (:func:`boundary_kde_bandwidth`), then the reflected smoothing.
+
+    Parameters
+    ----------
+    hist : ndarray, shape (k,)
+        Weighted counts on the uniform ``edges`` (shape (k + 1,), from 0).
+    total_weight : float
+        The sample's whole weight (mass outside the grid included: the density's norm).
+    sub_values, sub_weights : ndarray, shape (s,)
+        The subsample, in the units of ``edges``.
+    bandwidth_factor, n_eff : float
+        The factor and the whole sample's Kish size.
+
+    Returns
+    -------
+    P : ndarray, shape (k,)
+    h : float
+    """
+    dx = float(edges[1] - edges[0])
+    h = boundary_kde_bandwidth(sub_values, sub_weights, edges, bandwidth_factor, n_eff)
+    return reflected_smooth(hist / (total_weight * dx), h, dx), h
 
 
 def reflected_smooth(density: np.ndarray, h: float, dx: float) -> np.ndarray:

@@ -21,8 +21,8 @@ from typing import Callable, Iterator, Sequence
 import numpy as np
 
 from . import kernels
-from .density import (_dot, _subsample_for_bandwidth, boundary_kde_bandwidth, kish_ess, reflected_smooth,
-                      scaled_boundary_kde, uniform_histogram, uniform_histogram_2d)
+from .density import (_dot, _subsample_for_bandwidth, kde_of_histogram, kish_ess, scaled_boundary_kde,
+                      uniform_histogram, uniform_histogram_2d)
 from .fits import (bessel_moments, bessel_x_law, chicago_law, fit_bessel_x, fit_chicago, fit_powerlaw_low,
                    fit_psi_gaussian, fit_pst, fit_pw, fit_tail, pst_law, pw_law)
 from .population import CONTACT_CHUNK, GrainSample
@@ -68,14 +68,20 @@ def _pdf_normalised(values: np.ndarray, weights: np.ndarray | None, edges: np.nd
     """
     v = np.asarray(values, float).ravel()
     w = np.ones_like(v) if weights is None else np.asarray(weights, float).ravel()
-    edges = np.asarray(edges, float)
     if v.shape != w.shape:
         raise ValueError("values and weights must have the same length")
-    if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
-        raise ValueError("edges must be uniform and start at 0")
+    edges = _kde_edges(edges)
     mean = float(_dot(v, w) / np.sum(w))
     P, h = scaled_boundary_kde(v, w, edges, mean, bandwidth_factor)
     return P, mean, kish_ess(w), h
+
+
+def _kde_edges(edges: np.ndarray) -> np.ndarray:
+    """``edges`` as floats, checked: the boundary KDE's grid is uniform and starts at 0."""
+    edges = np.asarray(edges, float)
+    if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
+        raise ValueError("edges must be uniform and start at 0")
+    return edges
 
 
 def _pdf_of_chunks(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]], edges: np.ndarray,
@@ -94,11 +100,8 @@ def _pdf_of_chunks(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]]
     for v, w in chunks():
         swv, sw, sww, m = swv + _dot(v, w), sw + float(w.sum()), sww + _dot(w, w), m + v.size
     if not sww > 0:
-        return np.full(edges.size - 1, np.nan), float("nan"), 0.0, float("nan")
+        return _no_pdf(edges)
     mean = swv / sw
-    n_eff = sw * sw / sww
-    if reference_n_eff is not None:
-        bandwidth_factor *= (n_eff / reference_n_eff) ** 0.2
     stride = _subsample_for_bandwidth(m).step or 1
     hist = np.zeros(edges.size - 1)
     sub_v, sub_w, offset = [], [], 0
@@ -107,10 +110,9 @@ def _pdf_of_chunks(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]]
         first = -offset % stride  # the flat values 0, stride, 2 stride, ... of the whole sample
         sub_v.append(v[first::stride] / mean), sub_w.append(w[first::stride])
         offset += v.size
-    dx = float(edges[1] - edges[0])
-    h = boundary_kde_bandwidth(np.concatenate(sub_v), np.concatenate(sub_w), edges, bandwidth_factor,
-                               min(n_eff, m))
-    return reflected_smooth(hist / (sw * dx), h, dx), mean, n_eff, h
+    P, n_eff, h = _kde_finish(hist, sw, sww, m, np.concatenate(sub_v), np.concatenate(sub_w), edges,
+                              bandwidth_factor, reference_n_eff)
+    return P, mean, n_eff, h
 
 
 def _contact_pdf(sample, quantity: str, edges: np.ndarray, bandwidth_factor: float = 1.0,
@@ -124,22 +126,35 @@ def _contact_pdf(sample, quantity: str, edges: np.ndarray, bandwidth_factor: flo
     """
     if not isinstance(sample, GrainSample):
         return _pdf_of_chunks(lambda: sample.contact_chunks(quantity), edges, bandwidth_factor, reference_n_eff)
-    edges = np.asarray(edges, float)
-    if edges[0] != 0.0 or not np.allclose(np.diff(edges), edges[1] - edges[0]):
-        raise ValueError("edges must be uniform and start at 0")
+    edges = _kde_edges(edges)
     n_bins, dx = edges.size - 1, float(edges[1] - edges[0])
     chunk = max(1, CONTACT_CHUNK // (4 * sample.k))  # grains a numpy chunk
     hist, mean, sw, sww = kernels.contact_histogram(sample, n_bins, 1.0 / dx, chunk, quantity)
     if not sww > 0:
-        return np.full(n_bins, np.nan), float("nan"), 0.0, float("nan")
-    n_eff = sw * sw / sww
-    if reference_n_eff is not None:
-        bandwidth_factor *= (n_eff / reference_n_eff) ** 0.2
+        return _no_pdf(edges)
     m = 4 * sample.n * sample.k
     index = np.arange(*_subsample_for_bandwidth(m).indices(m))
     v = kernels.contact_values(sample, index, quantity) / mean
-    h = boundary_kde_bandwidth(v, sample.weight.ravel()[index // 4], edges, bandwidth_factor, min(n_eff, m))
-    return reflected_smooth(hist[:n_bins] / (sw * dx), h, dx), mean, n_eff, h
+    P, n_eff, h = _kde_finish(hist[:n_bins], sw, sww, m, v, sample.weight.ravel()[index // 4], edges,
+                              bandwidth_factor, reference_n_eff)
+    return P, mean, n_eff, h
+
+
+def _no_pdf(edges: np.ndarray) -> tuple[np.ndarray, float, float, float]:
+    """What a contact law of no positive weight is: NaN density and mean, n_eff 0, NaN bandwidth."""
+    return np.full(edges.size - 1, np.nan), float("nan"), 0.0, float("nan")
+
+
+def _kde_finish(hist: np.ndarray, sw: float, sww: float, m: int, sub_v: np.ndarray, sub_w: np.ndarray,
+                edges: np.ndarray, bandwidth_factor: float,
+                reference_n_eff: float | None) -> tuple[np.ndarray, float, float]:
+    """(P, n_eff, h) of a contact law from its histogram, its weight sums and the subsample of its m values:
+    Kish's n_eff, the factor held at ``reference_n_eff``'s bandwidth, :func:`density.kde_of_histogram`."""
+    n_eff = sw * sw / sww
+    if reference_n_eff is not None:
+        bandwidth_factor *= (n_eff / reference_n_eff) ** 0.2
+    P, h = kde_of_histogram(hist, sw, sub_v, sub_w, edges, bandwidth_factor, min(n_eff, m))
+    return P, n_eff, h
 
 
 def _hist_normalised(chunks: Callable[[], Iterator[tuple[np.ndarray, np.ndarray]]],
