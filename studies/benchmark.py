@@ -60,6 +60,21 @@ def convergence_row(sol, total: float, cpu: float) -> dict:
             "_record": fixed_point.record(sol, total)}
 
 
+def warm_up(methods=("msa-1", "msa-2", "full")) -> None:
+    """Compile (or load) the kernels of ``methods`` by tiny solves, outside any timing."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for method in methods:
+            solve(Scene(), SolverConfig(method=method, n_grains=500, max_iter=2, min_iter=1), seed=0)
+
+
+def append_jsonl(path: str | None, lines: list[str]) -> None:
+    """Append the JSON ``lines`` to the log ``path`` (nothing without one)."""
+    if path:
+        with open(path, "a") as fh:
+            fh.write("\n".join(lines) + "\n")
+
+
 def bench(method: str, n: int, seed: int, kernels: bool = True, **kw) -> dict:
     before = _kernels.ENABLED
     _kernels.ENABLED = kernels and before  # EDWARDS_FULL_NUMBA=0 (or no numba) keeps them off
@@ -91,10 +106,7 @@ def main(argv=None) -> int:
     ap.add_argument("--records", default=None,
                     help="write each solution's fixed-point record (P_f, scalars) here, as JSON, to compare later")
     args = ap.parse_args(argv)
-    with warnings.catch_warnings():  # warm-up: compile (or load) every method's kernels outside the timing
-        warnings.simplefilter("ignore")
-        for method in ("msa-1", "msa-2", "full"):
-            solve(Scene(), SolverConfig(method=method, n_grains=500, max_iter=2, min_iter=1), seed=0)
+    warm_up()  # every method's kernels compiled (or loaded) outside the timing
     rows = [bench("msa-1", args.grains, args.seed), bench("msa-2", args.grains, args.seed),
             bench("full", args.grains, args.seed, k=args.k)]
     if args.plain:  # the same full solve without the Aitken jumps of the burn-in
@@ -149,9 +161,7 @@ def main(argv=None) -> int:
             json.dump(records, fh)
     lines = [json.dumps(r) for r in rows + [summary] + [{"fixed_point_vs_baseline": c} for c in checks]]
     print("\n".join(lines))
-    if args.jsonl:
-        with open(args.jsonl, "a") as fh:
-            fh.write("\n".join(lines) + "\n")
+    append_jsonl(args.jsonl, lines)
     return 0
 
 

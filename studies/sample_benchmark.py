@@ -25,6 +25,8 @@ import numpy as np
 from edwards_full.io import read
 from edwards_full.sampling import default_threads, sample
 
+from .benchmark import append_jsonl
+
 
 def _rate(ds, n, stats, candidates, threads=None, workers=None, seed=1) -> dict:
     t0 = time.perf_counter()
@@ -86,9 +88,7 @@ def main(argv=None) -> int:
             rows += bias_rows(ds, args.bias_grains)
     lines = [json.dumps(r) for r in rows]
     print("\n".join(lines))
-    if args.jsonl:
-        with open(args.jsonl, "a") as fh:
-            fh.write("\n".join(lines) + "\n")
+    append_jsonl(args.jsonl, lines)
     return 0
 
 

@@ -16,15 +16,14 @@ import argparse
 import json
 import os
 import sys
-import warnings
 
 import numpy as np
 
-from edwards_full import Scene, SolverConfig, solve
+from edwards_full import SolverConfig
 from edwards_full.fixedpoint import l1_distance
 
 from . import fixed_point
-from .benchmark import convergence_row, timed_solve
+from .benchmark import append_jsonl, convergence_row, timed_solve, warm_up
 
 #: the variants, as SolverConfig changes from the default
 OLD = dict(burn_in_grains=1.0, burn_in_k=8, pool_streak=False)  # the schedule before issue 16's
@@ -65,9 +64,7 @@ def main(argv=None) -> int:
     if unknown:
         ap.error(f"unknown variant {unknown[0]!r}; choose from {', '.join(VARIANTS)}")
     base = fixed_point.load(args.baseline) if args.baseline else None
-    with warnings.catch_warnings():  # compile the kernels outside the timing
-        warnings.simplefilter("ignore")
-        solve(Scene(), SolverConfig(method="full", n_grains=500, max_iter=2, min_iter=1), seed=0)
+    warm_up((args.method,))  # the method's kernels compiled (or loaded) outside the timing
     rows, lines = [], []
     for seed in (int(s) for s in args.seeds.split(",")):
         first = None
@@ -108,9 +105,7 @@ def main(argv=None) -> int:
     line = json.dumps(summary)
     print(line)
     lines.append(line)
-    if args.jsonl:
-        with open(args.jsonl, "a") as fh:
-            fh.write("\n".join(lines) + "\n")
+    append_jsonl(args.jsonl, lines)
     return 0
 
 
