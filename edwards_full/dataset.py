@@ -186,7 +186,7 @@ def _forces(o: _Observed) -> dict[str, xr.Variable]:
     return {**binned("f", GRIDS["f_edges"]), "P_f": variable("P_f", P_f), "P_f_err": variable("P_f_err", P_f_err),
             **binned("fx", GRIDS["fx_edges"]), "P_fx": variable("P_fx", P_fx),
             "mean_F_t1": variable("mean_F_t1", ob.contact_mean(o.sample, "F_over_t")),
-            "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample))}
+            "ratio_wx_Fx": variable("ratio_wx_Fx", ob.ratio_wx_Fx(o.sample, o.pdf_fx[1]))}
 
 
 def _loads(o: _Observed) -> dict[str, xr.Variable]:

@@ -397,7 +397,7 @@ def pdf_st(sample, s_edges: np.ndarray, t_edges: np.ndarray) -> np.ndarray:
     return H / (w.sum() * np.diff(s_edges)[:, None] * np.diff(t_edges)[None, :])
 
 
-def ratio_wx_Fx(sample) -> float:
+def ratio_wx_Fx(sample, mean_Fx: float | None = None) -> float:
     """<w_x> / <|F_x|> (paper: 2.0; exactly 2 by statics).
 
     Each grain's right-hemisphere sum of F cos(theta) and left-hemisphere sum
@@ -407,12 +407,15 @@ def ratio_wx_Fx(sample) -> float:
     Parameters
     ----------
     sample : GrainSample
+    mean_Fx : float, optional
+        <|F_x|> of the contacts where already computed (:func:`pdf_fx`'s second value).
 
     Returns
     -------
     float
     """
-    return float(np.average(sample.w_x, weights=sample.weight) / contact_mean(sample, "Fx"))
+    mean_Fx = contact_mean(sample, "Fx") if mean_Fx is None else mean_Fx
+    return float(np.average(sample.w_x, weights=sample.weight) / mean_Fx)
 
 
 def contact_mean(sample, quantity: str = "F") -> float:
