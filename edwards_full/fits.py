@@ -52,7 +52,11 @@ def bessel_x_law(fx: np.ndarray, a1: float, a2: float, beta: float, a0: float = 
     a = np.array([a0, a1, a2])
     C1 = 1.0 / float(np.dot(a, bessel_moments(beta)))
     z = beta * fx
-    return C1 * (a0 * special.k0(z) + a1 * fx * special.k1(z) + a2 * fx * fx * special.kn(2, z))
+    # K_2 = K_0 + (2/z) K_1 (the recurrence, stable upwards for K) and the exponentially scaled K_0, K_1:
+    # a quarter of the cost of k0, k1 and the generic kn(2, .) (the Bessel fit evaluates this ~500 times)
+    k0, k1 = special.k0e(z), special.k1e(z)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return C1 * np.exp(-z) * (a0 * k0 + a1 * fx * k1 + a2 * fx * fx * (k0 + 2.0 / z * k1))
 
 
 def pw_law(w: np.ndarray, A: float, alpha: float, beta: float) -> np.ndarray:
@@ -486,12 +490,18 @@ def fit_pst(s: np.ndarray, t: np.ndarray, P_st: np.ndarray, n_eff: float,
         sig = _poisson_sigma(Pf, n_eff, cell)
         X = np.vstack([Sf, Tf])
         ds, dt = s[1] - s[0], t[1] - t[0]
-        gs = Sf[:, None, None] + 0.5 * ds * _GL2_NODES[None, :, None]
-        gt = Tf[:, None, None] + 0.5 * dt * _GL2_NODES[None, None, :]
-        gw = 0.25 * _GL2_WEIGHTS[:, None] * _GL2_WEIGHTS[None, :]
+        # the law is a product g(s) h(t) and the 3 x 3 Gauss-Legendre rule a product rule, so a cell's
+        # average is (the s-row's average of g) (the t-column's average of h): 3 (n_s + n_t) evaluations
+        # instead of 9 n_s n_t, on the cells _clean kept
+        row, col = [a.ravel()[np.isfinite(P).ravel()] for a in np.indices(P.shape)]
+        gs = s[:, None] + 0.5 * ds * _GL2_NODES[None, :]
+        gt = t[:, None] + 0.5 * dt * _GL2_NODES[None, :]
+        gw = 0.5 * _GL2_WEIGHTS
 
-        def model(z, A, p, q, c):  # cell average (3 x 3 Gauss-Legendre); z only fixes the cells
-            return (pst_law(gs, gt, A, p, q, c) * gw).sum(axis=(1, 2))
+        def model(z, A, p, q, c):  # cell average; z only fixes the cells
+            g = (pst_law(gs, 0.0, 1.0, 0.0, 0.0, c) * gw).sum(axis=1)
+            h = (pst_law(0.0, gt, A, p, q, 0.0) * gw).sum(axis=1)
+            return g[row] * h[col]
         return _curve_fit(model, X, Pf, sig, p0, names, method,
                           bounds=([0.0, -0.99, 1e-6, -np.inf], [np.inf, np.inf, np.inf, np.inf]),
                           refit_sigma=lambda m: _poisson_sigma(m, n_eff, cell))

@@ -67,6 +67,31 @@ def test_the_paper_scene_bessel_fit_is_flagged_failed():
         assert ds.fit_bessel_a1.attrs["quality"] == "failed" and ds.fit_bessel_a1.attrs["ok"] == 0
 
 
+def test_the_laws_fast_forms_equal_their_definitions():
+    """bessel_x_law uses K_2 = K_0 + (2/z) K_1 and the scaled K_0, K_1; fit_pst averages a cell as the
+    product of its row's and column's averages.  Both must equal the plain definitions to rounding."""
+    from scipy import special
+    a1, a2, beta = -2.0, 11.0, 0.5 * np.pi
+    x = np.linspace(1e-3, 12.0, 500)
+    a = np.array([2.0, a1, a2])
+    direct = (2.0 * special.k0(beta * x) + a1 * x * special.k1(beta * x) + a2 * x * x * special.kn(2, beta * x))
+    direct /= a @ fits.bessel_moments(beta)
+    np.testing.assert_allclose(fits.bessel_x_law(x, a1, a2, beta), direct, rtol=1e-13, atol=0)
+    # P_st: exact 3 x 3 Gauss-Legendre cell averages of the law, computed cell by cell, some cells NaN (the
+    # fit skips them); a noise-free fit must return the true parameters and chi^2 ~ 0 (a wrong pairing of
+    # rows and columns, or of averages to the kept cells, cannot)
+    s, t = np.linspace(-0.975, 0.975, 40), np.linspace(0.025, 4.975, 100)
+    true = (40.0, 4.0, 5.0, 7.9)
+    nodes, weights = np.polynomial.legendre.leggauss(3)
+    gs = s[:, None, None, None] + 0.025 * nodes[None, None, :, None]
+    gt = t[None, :, None, None] + 0.025 * nodes[None, None, None, :]
+    P = (fits.pst_law(gs, gt, *true) * 0.25 * weights[:, None] * weights[None, :]).sum(axis=(2, 3))
+    P[3, 10:20] = np.nan
+    fit = fits.fit_pst(s, t, P, 1e6, p0=(30.0, 3.5, 4.5, 7.0))
+    assert fit["chi2"] < 1e-12, fit["chi2"]
+    np.testing.assert_allclose([fit[n] for n in "Apqc"], true, rtol=1e-7)
+
+
 def test_a_fit_stops_at_its_evaluation_budget(monkeypatch):
     calls, true_law = [], fits.chicago_law
 
