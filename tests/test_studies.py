@@ -43,8 +43,8 @@ def test_stability_quick_records_every_failure_mode(tmp_path):
 
 def test_speed_accuracy_quick_writes_the_pareto_data(tmp_path):
     out = tmp_path / "sa.nc"
-    # the exact density path (scikit-learn) costs grains x grid: 100 grains, not 300
-    assert speed_accuracy.main(["--quick", "--ref-grains", "3000", "--grains", "300,1000", "--path-grains", "100",
+    # the exact density path (scikit-learn) costs grains x grid x iterations: 50 grains, not 300
+    assert speed_accuracy.main(["--quick", "--ref-grains", "3000", "--grains", "300,1000", "--path-grains", "50",
                                 "--out", str(out),
                                 "--figures", str(tmp_path / "figs"), "--quiet"]) == 0
     ds = xr.open_dataset(out)
