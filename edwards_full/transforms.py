@@ -1,8 +1,9 @@
 """The isotropic transforms between the magnitude law P_F and the Cartesian law P_X.
 
 Eq. integral and the *corrected* Eq. inverse of the paper: :func:`px_from_pf`,
-:func:`pf_from_px` and their normalised-grid wrappers :func:`px_from_pf_normalised`,
-:func:`pf_from_px_normalised`.
+:func:`pf_from_px` (adaptive quadrature of any callable law) and their normalised-grid wrappers
+:func:`px_from_pf_normalised`, :func:`pf_from_px_normalised` (the exact transforms of the gridded law's
+linear interpolant, in closed form).
 
 Notes on the paper's transform equations
 ----------------------------------------
@@ -119,17 +120,57 @@ def pf_from_px(P_X: Callable[[np.ndarray], np.ndarray], F: np.ndarray, *,
     return out.reshape(np.shape(F)) if np.ndim(F) else out
 
 
-def _grid_callable(x: np.ndarray, P: np.ndarray) -> Callable[[np.ndarray], np.ndarray]:
-    """Linear interpolant of P on centres x, flat below x[0], zero beyond the last bin edge."""
-    x, P = np.asarray(x, float), np.asarray(P, float)
-    dx = x[1] - x[0]
-    top = x[-1] + 0.5 * dx
+def _pieces(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The linear interpolant of P on the uniform centres x as pieces a + b z on [knots[j], knots[j+1]].
 
-    def fn(z):
-        z = np.asarray(z, float)
-        return np.where(z <= top, np.interp(z, x, P), 0.0)
+    Flat (P[0]) below x[0], linear between centres, flat (P[-1]) to the last bin edge, zero beyond it.
 
-    return fn
+    Returns
+    -------
+    knots : ndarray, shape (b + 2,)
+        0, the centres, the last bin edge.
+    a, slope : ndarray, shape (b + 1,)
+    """
+    top = x[-1] + 0.5 * (x[1] - x[0])
+    knots = np.concatenate([[0.0], x, [top]])
+    slope = np.concatenate([[0.0], np.diff(P) / np.diff(x), [0.0]])
+    a = np.concatenate([[P[0]], P[:-1] - slope[1:-1] * x[:-1], [P[-1]]])
+    return knots, a, slope
+
+
+def _px_of_pieces(x: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(2/pi) int_X^inf P(F) / sqrt(F^2 - X^2) dF of the interpolant :func:`_pieces`, exactly.
+
+    On a piece a + b F the integral is a acosh(F/X) + b sqrt(F^2 - X^2) between its ends (clipped
+    below at X).  ``X`` (m,) > 0; returns (m,).
+    """
+    knots, a, b = _pieces(x, P)
+    Xc = X[:, None]
+    lo, hi = np.maximum(knots[None, :-1], Xc), np.maximum(knots[None, 1:], Xc)
+    val = a * (np.arccosh(hi / Xc) - np.arccosh(lo / Xc)) + b * (np.sqrt(hi * hi - Xc * Xc)
+                                                                  - np.sqrt(lo * lo - Xc * Xc))
+    return (2.0 / np.pi) * val.sum(axis=1)
+
+
+def _pf_of_pieces(x: np.ndarray, P: np.ndarray, F: np.ndarray) -> np.ndarray:
+    """The corrected Eq. inverse int_F^inf [P(F) - P(X)] F X / (X^2 - F^2)^{3/2} dX of the interpolant, exactly.
+
+    On a piece a + b X its antiderivative is F [(a + b X - P(F)) / sqrt(X^2 - F^2) - b acosh(X/F)];
+    the first term cancels at every knot where the interpolant is continuous and vanishes at X = F
+    and at infinity, leaving the jump at the last bin edge:
+    P_F(F) = F [P[-1] / sqrt(top^2 - F^2) - sum_j b_j (acosh(hi_j/F) - acosh(lo_j/F))], zero beyond
+    the top.  ``F`` (m,) > 0; returns (m,).
+    """
+    knots, _, b = _pieces(x, P)
+    top = knots[-1]
+    out = np.zeros(F.shape)
+    inside = F < top
+    Fc = F[inside, None]
+    lo, hi = np.maximum(knots[None, :-1], Fc), np.maximum(knots[None, 1:], Fc)
+    ramps = (b * (np.arccosh(hi / Fc) - np.arccosh(lo / Fc))).sum(axis=1)
+    Fi = F[inside]
+    out[inside] = Fi * (P[-1] / np.sqrt(top * top - Fi * Fi) - ramps)
+    return out
 
 
 def _moments(x: np.ndarray, P: np.ndarray) -> tuple[float, float]:
@@ -142,9 +183,11 @@ def px_from_pf_normalised(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray | None 
                           ) -> tuple[np.ndarray, float]:
     """P_x(f_x) of f_x = |F_x|/<|F_x|> from a gridded P_f(f), isotropic angles.
 
-    P_x(f_x) = <F_x> P_X(f_x <F_x>), with P_X = :func:`px_from_pf` of the
-    linearly interpolated, renormalised P_f (zero beyond the grid) and
-    <F_x> = (2/pi) <f> (<|cos th|> = 2/pi), <f> the input's grid mean (~1).
+    P_x(f_x) = <F_x> P_X(f_x <F_x>), with P_X the Eq. integral (:func:`px_from_pf`) of the
+    linearly interpolated, renormalised P_f (zero beyond the grid), integrated exactly piece by
+    piece (closed form: no quadrature error, milliseconds where adaptive quadrature of the kinked
+    interpolant took seconds), and <F_x> = (2/pi) <f> (<|cos th|> = 2/pi), <f> the input's grid
+    mean (~1).
 
     Parameters
     ----------
@@ -160,20 +203,27 @@ def px_from_pf_normalised(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray | None 
     r : float
         <F_x> / <F> used (2/pi).
     """
+    f = np.asarray(f, float)
     fx = np.asarray(f if fx is None else fx, float)
     Z, m = _moments(f, P_f)
-    P = _grid_callable(f, np.asarray(P_f, float) / Z)
+    P = np.asarray(P_f, float) / Z
     r = 2.0 / np.pi
     mx = r * m
-    return mx * px_from_pf(P, fx * mx), r
+    x = np.atleast_1d(fx * mx)
+    out = np.full(x.shape, np.nan)
+    pos = x > 0
+    out[pos] = _px_of_pieces(f, P, x[pos])
+    out[x == 0] = np.inf if P[0] > 0 else np.nan  # the log divergence of P_X at 0
+    return mx * out.reshape(np.shape(fx)), r
 
 
 def pf_from_px_normalised(fx: np.ndarray, P_fx: np.ndarray, f: np.ndarray | None = None
                           ) -> tuple[np.ndarray, float]:
     """P_f(f) of f = F/<F> from a gridded P_x(f_x), isotropic angles.
 
-    P_f(f) = <F> P_F(f <F>), P_F = :func:`pf_from_px` of the interpolated,
-    renormalised P_x, <F> = (pi/2) <f_x> (grid mean of the input, ~1).
+    P_f(f) = <F> P_F(f <F>), P_F the corrected Eq. inverse (:func:`pf_from_px`) of the
+    interpolated, renormalised P_x, integrated exactly piece by piece (closed form), and
+    <F> = (pi/2) <f_x> (grid mean of the input, ~1).
 
     Parameters
     ----------
@@ -189,9 +239,14 @@ def pf_from_px_normalised(fx: np.ndarray, P_fx: np.ndarray, f: np.ndarray | None
     r : float
         <F_x> / <F> used (2/pi).
     """
+    fx = np.asarray(fx, float)
     f = np.asarray(fx if f is None else f, float)
     Z, mx = _moments(fx, P_fx)
-    P = _grid_callable(fx, np.asarray(P_fx, float) / Z)
+    P = np.asarray(P_fx, float) / Z
     r = 2.0 / np.pi
     mF = mx / r
-    return mF * pf_from_px(P, f * mF), r
+    F = np.atleast_1d(f * mF)
+    out = np.full(F.shape, np.nan)
+    pos = F > 0
+    out[pos] = _pf_of_pieces(fx, P, F[pos])
+    return mF * out.reshape(np.shape(f)), r

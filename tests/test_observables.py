@@ -162,6 +162,50 @@ def test_normalised_wrappers_exponential():
     np.testing.assert_allclose(Pf, np.exp(-fx), rtol=5e-3)
 
 
+def test_gridded_transforms_are_the_interpolants_exact_transforms():
+    """The normalised wrappers integrate the linear interpolant in closed form.  Against a brute-force
+    reference (20-node Gauss-Legendre on every piece between knots, in u = acosh(F/X) for the integral
+    and in sqrt(X - F) for the inverse, both smooth there) on a noisy grid: agreement to 1e-10, which a
+    quadrature of the interpolant (1e-8 here) or a wrong piece (a slope, the flat ends, the jump to zero
+    at the last edge) cannot give."""
+    rng = np.random.default_rng(0)
+    f = np.arange(0.02, 8.0, 0.04)  # centres of bins of 0.04 on [0, 8]
+    P = np.exp(-f) * (1 + 0.1 * rng.standard_normal(f.size))
+    Z = P.sum() * 0.04
+    mean = (f * P).sum() * 0.04 / Z
+    Pn = P / Z
+    knots = np.concatenate([[0.0], f, [8.0]])
+    interp = lambda z: np.where(z <= 8.0, np.interp(z, f, Pn), 0.0)
+    g, w = np.polynomial.legendre.leggauss(20)
+
+    def integral(X):
+        u = np.arccosh(np.maximum(knots, X) / X)
+        uu = 0.5 * (u[:-1, None] + u[1:, None]) + 0.5 * (u[1:, None] - u[:-1, None]) * g
+        return 2 / np.pi * np.sum(0.5 * (u[1:] - u[:-1]) * (w * interp(X * np.cosh(uu))).sum(axis=1))
+
+    def inverse(F):
+        P0 = interp(np.array([F]))[0]
+        ks = np.concatenate([[F], knots[knots > F]])
+        sa, sb = np.sqrt(ks[:-1, None] - F), np.sqrt(ks[1:, None] - F)
+        ss = 0.5 * (sa + sb) + 0.5 * (sb - sa) * g
+        X = F + ss ** 2
+        inner = np.where(ss > 0, (P0 - interp(X)) * F * X / np.maximum(X * X - F * F, 1e-300) ** 1.5 * 2 * ss, 0.0)
+        return np.sum(0.5 * (sb - sa)[:, 0] * (w * inner).sum(axis=1)) + P0 * F / np.sqrt(64.0 - F * F)
+
+    fx = np.array([0.01, 0.3, 1.0, 2.7, 5.0, 7.9])
+    mx = 2 / np.pi * mean
+    got, _ = ob.px_from_pf_normalised(f, P, fx)
+    want = np.array([mx * integral(x * mx) for x in fx])
+    np.testing.assert_allclose(got, want, rtol=1e-10)
+    # off the knots: the inverse of a kinked P_x has a square-root cusp at each knot, so a point on one
+    # moves by 1e-8 with a rounding of its argument
+    F = np.array([0.01, 0.31, 1.01, 2.73, 5.03, 7.93])  # the same grid read as P_x: <F> = (pi/2) <f_x>
+    mF = mean * np.pi / 2
+    got, _ = ob.pf_from_px_normalised(f, P, F / mF)
+    want = np.array([mF * inverse(x) for x in F])
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
 def test_paper_normalised_integral_not_normalised():
     # Printed Eq. integral: P_x = (2/pi)(<F>/<F_x>) int P_f(f_x sec th) sec th dth.
     r = 2 / np.pi
