@@ -79,14 +79,13 @@ from typing import Mapping, Sequence
 import numpy as np
 import xarray as xr
 from matplotlib import ticker
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from edwards_full import Scene, SolverConfig, solve
 from edwards_full import fabric as fabric_mod
 from edwards_full import statics as statics_mod
 from edwards_full.density import DensityEstimate
 from edwards_full.io import density_from_dataset, read, write
+from edwards_full.plots import new_figure, save_figure
 
 __all__ = ["S_VALUES", "T_VALUES", "T_ALL", "StableDraws", "UpsilonDraws", "draw_stable", "log_upsilon",
            "upsilon_draws", "summarize", "run_study", "plot_study", "main"]
@@ -476,12 +475,6 @@ def run_study(solutions: Mapping[str, xr.Dataset], n_draws: int, seed: int = 0,
 
 
 # -- figures ------------------------------------------------------------------------------
-def _figure(figsize) -> Figure:
-    fig = Figure(figsize=figsize, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
 def _tlabel(t: float) -> str:
     fr = Fraction(t).limit_denominator(20)
     return f"t = {fr.numerator}/{fr.denominator}" if fr.denominator != 1 else f"t = {fr.numerator}"
@@ -522,7 +515,7 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
     for j, s in enumerate(ds.s.values):
         ts = [float(t) for t, c in zip(t_all, ds.t_computed.values[j]) if c]
         large, small = _paper_order(ts)
-        fig = _figure((5.0 * len(labels), 7.5))
+        fig = new_figure((5.0 * len(labels), 7.5))
         axes = fig.subplots(2, len(labels), squeeze=False)
         for i, lab in enumerate(labels):
             for row, group in enumerate((large, small)):
@@ -545,10 +538,10 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
                 ax.set_title(f"{lab}: s = {s:g}, {'large' if row == 0 else 'small'} t", fontsize=9)
                 ax.legend(fontsize=6, ncol=2, frameon=False)
         p = outdir / f"prob_ups_{_s_tag(s)}.png"
-        fig.savefig(p, dpi=120)
+        save_figure(fig, p, dpi=120)
         paths.append(p)
 
-        fig = _figure((5.0 * len(labels), 4.0))
+        fig = new_figure((5.0 * len(labels), 4.0))
         axes = fig.subplots(1, len(labels), squeeze=False)[0]
         order = sorted(ts)
         for i, lab in enumerate(labels):
@@ -567,10 +560,10 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.set_title(f"{lab}: s = {s:g}", fontsize=9)
             ax.legend(fontsize=5.5, ncol=2, frameon=False)
         p = outdir / f"ratio_{_s_tag(s)}.png"
-        fig.savefig(p, dpi=120)
+        save_figure(fig, p, dpi=120)
         paths.append(p)
 
-    fig = _figure((10.0, 4.2))
+    fig = new_figure((10.0, 4.2))
     axes = fig.subplots(1, ds.s.size, squeeze=False, sharey=True)[0]
     q = list(ds["quantile"].values)
     colors = ["C0", "C3", "C2", "C1"]
@@ -596,7 +589,7 @@ def plot_study(ds: xr.Dataset, outdir: str | Path) -> list[Path]:
             ax.set_ylabel(r"$\Upsilon/\overline{\Upsilon}$ quantiles")
         ax.legend(fontsize=7, frameon=False)
     p = outdir / "spread.png"
-    fig.savefig(p, dpi=120)
+    save_figure(fig, p, dpi=120)
     paths.append(p)
     return paths
 
