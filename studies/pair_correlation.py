@@ -45,10 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="data/pair_correlation.nc")
     ap.add_argument("--figure", default="data/figures_sampling/pair_correlation.png")
     args = ap.parse_args(argv)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from edwards_full.plots import new_figure, save_figure
 
     t0 = time.perf_counter()
     runs = {}
@@ -64,7 +61,8 @@ def main(argv=None) -> int:
     ds = conventions(ds, command_line(sys.argv[1:] if argv is None else argv,
                                       prog="python -m studies.pair_correlation"))
     ds.to_netcdf(args.out)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig = new_figure((6, 4))
+    ax = fig.add_subplot()
     for (label, run), style in zip(runs.items(), ("-", "--")):
         x = float(run.pair_crossover) / np.pi
         ax.plot(sep / np.pi, run.pair_corr.values, style, label=f"{label} (crossover {x:.3f} π)")
@@ -73,8 +71,7 @@ def main(argv=None) -> int:
     ax.set_xlabel("angular separation / π")
     ax.set_ylabel("correlation of F_i, F_j (same grain)")
     ax.legend(frameon=False)
-    fig.tight_layout()
-    fig.savefig(args.figure, dpi=130)
+    save_figure(fig, args.figure, dpi=130)
     print(json.dumps({k: float(v.pair_crossover) / np.pi for k, v in runs.items()}))
     return 0
 

@@ -167,10 +167,9 @@ def targets(ds: xr.Dataset) -> dict:
 
 
 def pareto(ds: xr.Dataset, outdir: Path) -> Path:
-    from matplotlib.figure import Figure
+    from edwards_full.plots import new_figure, save_figure
 
-    outdir.mkdir(parents=True, exist_ok=True)
-    fig = Figure(figsize=(7, 5))
+    fig = new_figure((7, 5))
     ax = fig.add_subplot()
     for m in np.unique(ds.method.values):
         sel = (ds.method.values == m) & (ds.path.values == "binned") & (ds.bandwidth_factor.values == 1.0)
@@ -183,7 +182,7 @@ def pareto(ds: xr.Dataset, outdir: Path) -> Path:
     ax.legend(fontsize=8)
     ax.set_title("speed against accuracy (paper's scene)")
     path = outdir / "pareto.png"
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     return path
 
 
