@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Iterable, Mapping
+from typing import Iterable, Iterator, Mapping
 
+import numpy as np
 import xarray as xr
 from matplotlib.figure import Figure
 
@@ -22,7 +23,17 @@ _OVERLAY_STYLES = ("-", "--", ":", "-.")
 
 
 def _styles(labels: Iterable[str]) -> dict[str, tuple[str, str]]:
+    """(line style, colour) of each solution's label, in order: styles repeat after four, colours after ten."""
     return {lab: (_OVERLAY_STYLES[i % len(_OVERLAY_STYLES)], f"C{i % 10}") for i, lab in enumerate(labels)}
+
+
+def _curves(datasets: Mapping[str, xr.Dataset], sty: dict,
+            name: str) -> Iterator[tuple[str, xr.Dataset, np.ndarray, np.ndarray, str, str]]:
+    """(label, solution, x, y, line style, colour) of the 1-d variable ``name`` of each solution that has it."""
+    for lab, ds in datasets.items():
+        xy = _xy(ds, name)
+        if xy is not None:
+            yield (lab, ds, *xy, *sty[lab])
 
 
 def plot_overlay(datasets: Mapping[str, xr.Dataset], outdir: PathLike, fmt: str = "png",
@@ -69,12 +80,7 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     ins = ax.inset_axes([0.52, 0.5, 0.45, 0.45])
     fmax, low, every = 0.0, [], []
     banded = False
-    for lab, ds in datasets.items():
-        xy = _xy(ds, "P_f")
-        if xy is None:
-            continue
-        f, P = xy
-        ls, col = sty[lab]
+    for lab, ds, f, P, ls, col in _curves(datasets, sty, "P_f"):
         for a in (ax, ax_log):
             banded |= _band(a, ds, "P_f_err", f, P, col)
         ax.plot(f, P, ls, color=col, lw=1.3, label=lab)
@@ -110,12 +116,7 @@ def _overlay_px(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
     fig = new_figure(margins=Margins())
     ax = fig.add_subplot()
     ys, xmax = [], 0.0
-    for lab, ds in datasets.items():
-        xy = _xy(ds, "P_fx")
-        if xy is None:
-            continue
-        fx, P = xy
-        ls, col = sty[lab]
+    for lab, _, fx, P, ls, col in _curves(datasets, sty, "P_fx"):
         ax.semilogy(fx, _positive(P), ls, color=col, lw=1.3, label=lab)
         ys.append(_positive(P))
         xmax = max(xmax, float(fx.max()))
