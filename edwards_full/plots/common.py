@@ -97,6 +97,7 @@ def _pst_marginals(s: np.ndarray, t: np.ndarray, P: np.ndarray) -> tuple[np.ndar
 
 
 def _pst_arrays(ds: xr.Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """(s, t, P_st) of the solution, P_st of shape (s.size, t.size), or None if it is missing."""
     da = _var(ds, "P_st")
     if da is None or da.ndim != 2:
         return None
@@ -175,7 +176,7 @@ def _title(ax: Axes, ds: xr.Dataset, text: str) -> None:
     """Title ``text  [method, fabric, N]``; the bracket on a line of its own where the title would
     run off the figure (fixed margins: nothing else makes room for it), the top margin grown to
     hold every line."""
-    # y = 1.0 here and on every title of this module: a title placed automatically is moved above
+    # y = 1.0 here and on every title of the plots: a title placed automatically is moved above
     # whatever of its axes (and insets, twins) reaches over the top, at the cost of their tight
     # boxes in every draw; nothing of these figures does.
     lab = _label(ds)

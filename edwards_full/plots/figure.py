@@ -23,6 +23,7 @@ from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+#: dots per inch of a written figure (``--dpi``); vector formats keep it for their raster parts
 DPI = 120
 #: the formats figures are written in (``--format``)
 FORMATS = ("png", "pdf", "svg")
@@ -40,7 +41,7 @@ def new_figure(figsize: tuple[float, float] = (6.0, 4.5),
 
     Without ``margins`` it is laid out by matplotlib's constrained layout when saved; with them
     (inches, see :class:`Margins`) its subplot grid has those fixed margins and gaps and no
-    layout engine: the figures of this module, whose decorations are known in advance, are laid
+    layout engine: the figures of :mod:`edwards_full.plots`, whose decorations are known in advance, are laid
     out so (constrained layout measures every axis twice per save).
     """
     fig = Figure(figsize=figsize, layout="constrained" if margins is None else None)
@@ -121,6 +122,7 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
 
 
 def _check_format(fmt: str, dpi: float | None) -> None:
+    """Refuse, before any figure is drawn, a format not in :data:`FORMATS` or a dpi outside [10, 2400]."""
     if fmt not in FORMATS:
         raise ValueError(f"figure format {fmt!r}: use one of {', '.join(FORMATS)}")
     if dpi is not None and not (isinstance(dpi, (int, float)) and math.isfinite(dpi) and 10 <= dpi <= 2400):
@@ -151,7 +153,7 @@ class _PlainLogFormatter(ticker.LogFormatterSciNotation):
 
 
 def _finish(fig: Figure) -> Figure:
-    """Cheaper ticks on a figure of this module, before it is saved: log axes labelled in plain text
+    """Cheaper ticks on a figure of :mod:`edwards_full.plots`, before it is saved: log axes labelled in plain text
     (:class:`_PlainLogFormatter`) and without minor ticks beyond :data:`MINOR_TICK_DECADES`."""
     for ax in [a for top in fig.axes for a in (top, *top.child_axes)]:
         for axis, lim in ((ax.xaxis, ax.get_xlim), (ax.yaxis, ax.get_ylim)):
@@ -167,4 +169,5 @@ def _finish(fig: Figure) -> Figure:
 
 
 def _done(fig: Figure, path: PathLike | None) -> Figure:
+    """The last step of every ``plot_*``: :func:`_finish` the figure, then :func:`save_figure` it to ``path``."""
     return save_figure(_finish(fig), path)

@@ -27,6 +27,7 @@ _ROTATION_STYLES = ((0.0, "-"), (math.pi / 6, ":"), (math.pi / 4, "--"))
 
 
 def _rotation_style(phi: float) -> str:
+    """Line style of an axis rotation in :func:`plot_pw` (the paper's: 0 solid, pi/6 dotted, pi/4 dashed)."""
     for ref, ls in _ROTATION_STYLES:
         if math.isclose(phi, ref, abs_tol=1e-6):
             return ls
@@ -34,6 +35,7 @@ def _rotation_style(phi: float) -> str:
 
 
 def _fmt(v: float) -> str:
+    """A fitted value in a legend (three significant digits)."""
     return f"{v:.3g}"
 
 
@@ -358,6 +360,7 @@ def plot_psi(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
 
 
 def _pst_fit(ds: xr.Dataset) -> tuple[float, float, float, float] | None:
+    """(A, p, q, c) of the P_st fit, or None where it is missing or failed."""
     return _params(ds, ("fit_pst_A", "fit_pst_p", "fit_pst_q", "fit_pst_c"))  # type: ignore[return-value]
 
 
