@@ -391,7 +391,9 @@ def plot_pst(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     ax_img = fig.add_subplot(gs[:, 0])
     ax_t = fig.add_subplot(gs[0, 1])
     ax_s = fig.add_subplot(gs[1, 1])
-    mesh = ax_img.pcolormesh(s, t, P.T, shading="nearest", cmap="viridis")
+    # an image in PDF and SVG too: as vector quads, viewers anti-alias each cell edge apart and show a
+    # light grid of seams between the cells (matplotlib rasterizes long colorbars for the same reason)
+    mesh = ax_img.pcolormesh(s, t, P.T, shading="nearest", cmap="viridis", rasterized=True)
     fig.colorbar(mesh, ax=ax_img, label=r"$P_{st}(s,t)$")
     fit = _pst_fit(ds)
     model = None
@@ -451,7 +453,7 @@ def plot_cf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     s = np.asarray(da[sdim].values, float)
     F = np.asarray(da[fdim].values, float)
     C = np.ma.masked_invalid(np.asarray(da.values, float))
-    mesh = ax.pcolormesh(s, F, C.T, shading="nearest", cmap="gray")
+    mesh = ax.pcolormesh(s, F, C.T, shading="nearest", cmap="gray", rasterized=True)  # as in plot_pst
     fig.colorbar(mesh, ax=ax, label=r"$C_F(F\mid s, t=1)$")
     ax.set_xlabel("$s$")
     ax.set_ylabel("$F_1$")
