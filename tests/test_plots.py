@@ -238,6 +238,11 @@ def test_plot_solution_writes_other_formats(solution, tmp_path, fmt, magic):
     paths = plots.plot_solution(solution, tmp_path, fmt=fmt, dpi=60)
     assert [p.suffix for p in paths] == [f".{fmt}"] * 8
     assert all(p.read_bytes().startswith(magic) for p in paths)
+    # the P_st and C_F images are raster images beside their colorbar's (matplotlib rasterizes those
+    # itself): drawn as vector cells, viewers show a grid of seams between them; no other figure has one
+    image = b"/Subtype /Image" if fmt == "pdf" else b"<image "
+    assert {p.stem: p.read_bytes().count(image) for p in paths} == {
+        "pf": 0, "px": 0, "pw": 0, "psi": 0, "pst": 2, "cf": 2, "convergence": 0, "ptheta": 0}
     with pytest.raises(ValueError, match="format"):
         plots.plot_solution(solution, tmp_path, fmt="jpg")
 
