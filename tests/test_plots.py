@@ -329,11 +329,24 @@ def _layout_problems(fig, monkeypatch) -> list[str]:
     return out
 
 
+def _short_history(ds):
+    """``ds`` with a convergence history of one decade tick in view (an MSTE solve of a few iterations):
+    matplotlib labels its residual axis at 2, 3, 4, 6 x 10^n too, the widest tick labels of any figure."""
+    it = np.arange(1, 9)
+    residual = 0.15 * 0.8 ** it
+    return ds.drop_dims("iteration").assign(
+        residual=("iteration", residual), residual_lag=("iteration", 1.3 * residual),
+        noise_floor=("iteration", np.full(it.size, 0.04)), ess=("iteration", np.ones(it.size)),
+        wall_time=("iteration", 0.01 * it)).assign_coords(iteration=it)
+
+
 def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
-    """Every figure, of a complete and of a partial solution (missing-data notes, no target) and of
-    one with the longest titles (a non-converged msa-2 of a million grains): each
-    title, axis and tick label and legend entry lies on the figure and clear of every other.  The
-    check fails for the fixed margins made 0.1 in narrower (tick labels run off the edge)."""
+    """Every figure, of a complete and of a partial solution (missing-data notes, no target), of
+    one with the longest titles (a non-converged msa-2 of a million grains) and the convergence
+    figure of a short history (the widest log tick labels): each title, axis and tick label and
+    legend entry lies on the figure and clear of every other.  The check fails for the fixed margins
+    made 0.1 in narrower (tick labels run off the edge), and for the convergence figure's left
+    margin of before (0.75 in: the short history's axis label runs off)."""
     partial = solution.drop_vars(["P_theta_target", "P_theta_target_err", "C_F", "residual_lag", "ess"],
                                  errors="ignore")
     long = solution.copy()  # the longest titles: the bracket goes on a second line
@@ -341,8 +354,23 @@ def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
     other = synthetic_solution("msa-1", seed=2)
     figures = [(f"{lab} {fn.__name__}", fn(ds)) for lab, ds in (("full", solution), ("partial", partial),
                                                                 ("long", long)) for fn in SINGLE]
+    figures.append(("short plot_convergence", plots.plot_convergence(_short_history(solution))))
     sty = plots._styles(["full", "msa-1"])
     figures += [(fn.__name__, fn({"full": solution, "msa-1": other}, sty))
                 for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
     problems = [f"{name}: {p}" for name, fig in figures for p in _layout_problems(fig, monkeypatch)]
     assert not problems, problems
+
+
+def test_convergence_legend_clears_the_ess_line(solution):
+    """The legend (top right, on the residual axes, under the ESS twin) lies above the highest ESS
+    point, ESS = 1 included: the line ran through the legend's entries with the twin axis up to 1.05."""
+    for ds in (solution, _short_history(solution)):
+        fig = plots.plot_convergence(ds)
+        fig.set_dpi(plots.DPI)
+        fig.canvas.draw()
+        ax, tw = fig.axes
+        legend = ax.get_legend().get_window_extent(fig.canvas.get_renderer())
+        line = tw.lines[0]
+        top = line.get_transform().transform(line.get_xydata())[:, 1].max()
+        assert top + line.get_markersize() * plots.DPI / 72 < legend.y0, (top, legend.y0)

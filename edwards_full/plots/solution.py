@@ -475,7 +475,9 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     -------
     matplotlib.figure.Figure
     """
-    fig = new_figure(margins=Margins(right=0.75))
+    # left: room for labels 2x10^-2, 3x10^-2, ...: a history spanning fewer than two decade ticks
+    # gets them at 2, 3, 4, 6 x 10^n too (matplotlib's LogFormatter), wider than the 10^n of 0.75 in
+    fig = new_figure(margins=Margins(left=0.85, right=0.75))
     ax = fig.add_subplot()
     styles = (("residual", "-o", "C0", "residual"),
               ("residual_lag", "-s", "C1", "lag residual"),
@@ -493,7 +495,8 @@ def plot_convergence(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     if ess is not None:
         tw = ax.twinx()
         tw.plot(ess[0], ess[1], ":^", color="C2", ms=3, lw=1, label="ESS fraction")
-        tw.set_ylim(0, 1.05)
+        tw.set_ylim(0, 1.35)  # ESS <= 1 in the lower 74 %: clear of the legend at the top right
+        tw.set_yticks(np.linspace(0.0, 1.0, 6))
         tw.set_ylabel("ESS fraction", color="C2")
         tw.tick_params(axis="y", colors="C2")
         h2, l2 = tw.get_legend_handles_labels()
