@@ -299,7 +299,7 @@ def test_a_failed_fit_is_not_drawn(solution):
 # ----------------------------------------------------------------------------
 
 def _drawn_texts(fig, monkeypatch) -> list:
-    """(text, window extent) of every non-empty Text the draw of ``fig`` at plots.DPI renders."""
+    """(Text, window extent) of every non-empty Text the draw of ``fig`` at plots.DPI renders."""
     import matplotlib.text as mtext
 
     boxes = []
@@ -308,7 +308,7 @@ def _drawn_texts(fig, monkeypatch) -> list:
     def recording(self, renderer):
         draw(self, renderer)
         if self.get_visible() and self.get_text().strip():
-            boxes.append((self.get_text(), self.get_window_extent(renderer)))
+            boxes.append((self, self.get_window_extent(renderer)))
 
     with monkeypatch.context() as m:
         m.setattr(mtext.Text, "draw", recording)
@@ -318,7 +318,7 @@ def _drawn_texts(fig, monkeypatch) -> list:
 
 
 def _layout_problems(fig, monkeypatch) -> list[str]:
-    boxes = _drawn_texts(fig, monkeypatch)
+    boxes = [(t.get_text(), b) for t, b in _drawn_texts(fig, monkeypatch)]
     w, h = fig.canvas.get_width_height()
     out = [f"off the figure: {t!r}" for t, b in boxes
            if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > w + 0.5 or b.y1 > h + 0.5]
@@ -374,3 +374,30 @@ def test_convergence_legend_clears_the_ess_line(solution):
         line = tw.lines[0]
         top = line.get_transform().transform(line.get_xydata())[:, 1].max()
         assert top + line.get_markersize() * plots.DPI / 72 < legend.y0, (top, legend.y0)
+
+
+@pytest.mark.parametrize("name", ["full", "msa-1"])
+def test_curves_pass_clear_of_the_insets_labels(name, monkeypatch):
+    """No point of a curve of the main axes lies on a tick or axis label of its inset (plot_pf,
+    plot_px, overlay P_f), on the reference solutions: their long P_x tails (bins down to 4e-7) put
+    the curves through the P_x inset's "0.0" with the fixed head-room of before (3 and 5 points of
+    the data, 7-10 of each other curve)."""
+    from pathlib import Path
+
+    ref = Path(__file__).parent / "reference"
+    ds = xr.load_dataset(ref / f"{name}.nc")
+    other = xr.load_dataset(ref / ("msa-1.nc" if name == "full" else "full.nc"))
+    figures = [plots.plot_pf(ds), plots.plot_px(ds), plots._overlay_pf({"a": ds, "b": other}, plots._styles("ab"))]
+    hits = []
+    for fig in figures:
+        drawn = _drawn_texts(fig, monkeypatch)
+        for ax in fig.axes:
+            own = {id(t) for ins in ax.child_axes
+                   for t in (*ins.get_xticklabels(), *ins.get_yticklabels(), ins.xaxis.label, ins.yaxis.label)}
+            boxes = [(t.get_text(), b) for t, b in drawn if id(t) in own]
+            for line in ax.lines:
+                xy = line.get_transform().transform(line.get_xydata())
+                hits += [f"{line.get_label()[:30]!r} on {text!r}" for text, b in boxes
+                         if (np.isfinite(xy).all(1) & (xy[:, 0] >= b.x0) & (xy[:, 0] <= b.x1)
+                             & (xy[:, 1] >= b.y0) & (xy[:, 1] <= b.y1)).any()]
+    assert not hits, hits

@@ -197,6 +197,12 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     return _done(fig, path)
 
 
+#: the inset of :func:`plot_px` (left, bottom, width, height in axes fraction), and the room its tick
+#: and axis labels take left of and below it (axes fraction: 0.28 in of 5 in, 0.35 in of 3.65 in, rounded up)
+_PX_INSET = (0.44, 0.56, 0.53, 0.41)
+_PX_INSET_LABELS = (0.07, 0.11)
+
+
 def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
     """Semilog P_x(f_x) with the Bessel fit and the isotropic transform of P_f (Fig. CartesianPDF).
 
@@ -252,7 +258,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
                 curves.append((xx, Px, ":", "C1", r"Eq. integral of the Chicago fit"))
             except Exception:  # noqa: BLE001
                 pass
-    for target, inset in ((ax, False), (ax.inset_axes([0.44, 0.56, 0.53, 0.41]), True)):
+    for target, inset in ((ax, False), (ax.inset_axes(_PX_INSET), True)):
         sel = fx < 1.0 if inset else np.ones_like(fx, bool)
         target.semilogy(fx[sel], _positive(P[sel]), "o", ms=2.5, color="k", mfc="none",
                         label="transport solution")
@@ -267,8 +273,13 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
             target.tick_params(labelsize=7)
     ax.set_xlabel(r"$f_x = |F_x|/\langle |F_x|\rangle$")
     ax.set_ylabel(r"$P_x(f_x)$")
+    # head-room: the inset sits above the curves, and they pass below its tick labels (a long tail's
+    # lowest bins push the bottom down, and the curves up into the labels, with the fixed 0.35)
     lo, hi = ax.get_ylim()
-    ax.set_ylim(lo, hi * (hi / lo) ** 0.35)  # head-room: the inset sits above the curve
+    x0, y0 = (_PX_INSET[0] - _PX_INSET_LABELS[0]) * fx.max(), _PX_INSET[1] - _PX_INSET_LABELS[1]
+    right = np.concatenate([_positive(y[x >= x0]) for x, y in [(fx, P), *[c[:2] for c in curves]]])
+    peak = float(np.nanmax(right)) if np.isfinite(right).any() else hi
+    ax.set_ylim(lo, max(hi * (hi / lo) ** 0.35, lo * (peak / lo) ** (1 / y0)))
     ax.set_xlim(0, fx.max())
     ax.legend(fontsize=7, loc="lower left", frameon=False)
     _title(ax, ds, "Cartesian force component")
