@@ -376,28 +376,30 @@ def test_convergence_legend_clears_the_ess_line(solution):
         assert top + line.get_markersize() * plots.DPI / 72 < legend.y0, (top, legend.y0)
 
 
-@pytest.mark.parametrize("name", ["full", "msa-1"])
-def test_curves_pass_clear_of_the_insets_labels(name, monkeypatch):
-    """No point of a curve of the main axes lies on a tick or axis label of its inset (plot_pf,
-    plot_px, overlay P_f), on the reference solutions: their long P_x tails (bins down to 4e-7) put
-    the curves through the P_x inset's "0.0" with the fixed head-room of before (3 and 5 points of
-    the data, 7-10 of each other curve)."""
+def test_curves_pass_clear_of_every_label(monkeypatch):
+    """No point of a curve, within its axes, lies on a drawn text (tick or axis label, legend entry,
+    inset label) of any figure of the reference msa-1.nc or of its overlay with full.nc: their long
+    P_x tails (bins down to 4e-7) put the P_x curves through the inset's "0.0" with the fixed
+    head-room of before (full.nc's too, the same defect: left out, each figure costs ~0.4 s), and
+    the P_f overlay's tails ran through its legend at the lower left.  The layout check above
+    compares text with text only, on a synthetic solution without such tails."""
     from pathlib import Path
 
     ref = Path(__file__).parent / "reference"
-    ds = xr.load_dataset(ref / f"{name}.nc")
-    other = xr.load_dataset(ref / ("msa-1.nc" if name == "full" else "full.nc"))
-    figures = [plots.plot_pf(ds), plots.plot_px(ds), plots._overlay_pf({"a": ds, "b": other}, plots._styles("ab"))]
+    sets = {name: xr.load_dataset(ref / f"{name}.nc") for name in ("full", "msa-1")}
+    sty = plots._styles(sets)
+    figures = [(f"msa-1 {fn.__name__}", fn(sets["msa-1"])) for fn in SINGLE]
+    figures += [(fn.__name__, fn(sets, sty))
+                for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
     hits = []
-    for fig in figures:
+    for name, fig in figures:
         drawn = _drawn_texts(fig, monkeypatch)
-        for ax in fig.axes:
-            own = {id(t) for ins in ax.child_axes
-                   for t in (*ins.get_xticklabels(), *ins.get_yticklabels(), ins.xaxis.label, ins.yaxis.label)}
-            boxes = [(t.get_text(), b) for t, b in drawn if id(t) in own]
+        for ax in [a for top in fig.axes for a in (top, *top.child_axes)]:
+            box = ax.bbox
             for line in ax.lines:
                 xy = line.get_transform().transform(line.get_xydata())
-                hits += [f"{line.get_label()[:30]!r} on {text!r}" for text, b in boxes
-                         if (np.isfinite(xy).all(1) & (xy[:, 0] >= b.x0) & (xy[:, 0] <= b.x1)
-                             & (xy[:, 1] >= b.y0) & (xy[:, 1] <= b.y1)).any()]
+                xy = xy[np.isfinite(xy).all(1) & (xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1)
+                        & (xy[:, 1] >= box.y0) & (xy[:, 1] <= box.y1)]  # drawn: clipped to its axes
+                hits += [f"{name}: {line.get_label()[:30]!r} on {t.get_text()[:30]!r}" for t, b in drawn
+                         if ((xy[:, 0] >= b.x0) & (xy[:, 0] <= b.x1) & (xy[:, 1] >= b.y0) & (xy[:, 1] <= b.y1)).any()]
     assert not hits, hits

@@ -99,7 +99,8 @@ def _overlay_pf(datasets: Mapping[str, xr.Dataset], sty: dict) -> Figure:
         _log_ylim(ax_log, *every)
         if banded:
             ax.fill_between([], [], [], color="0.6", alpha=0.3, lw=0, label=PF_BAND_LABEL)
-        ax.legend(fontsize=8, loc="lower left", frameon=False)
+        # under the inset, above the tail (as plot_pf's): at the lower left the tails ran through it
+        ax.legend(fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 0.1), frameon=False)
         ax_log.legend(fontsize=8, loc="upper right", frameon=False)
     ins.set_xlabel("$f$", fontsize=7, labelpad=1)
     ins.tick_params(labelsize=7)
