@@ -238,6 +238,11 @@ def test_plot_solution_writes_other_formats(solution, tmp_path, fmt, magic):
     paths = plots.plot_solution(solution, tmp_path, fmt=fmt, dpi=60)
     assert [p.suffix for p in paths] == [f".{fmt}"] * 8
     assert all(p.read_bytes().startswith(magic) for p in paths)
+    # the P_st and C_F images are raster images beside their colorbar's (matplotlib rasterizes those
+    # itself): drawn as vector cells, viewers show a grid of seams between them; no other figure has one
+    image = b"/Subtype /Image" if fmt == "pdf" else b"<image "
+    assert {p.stem: p.read_bytes().count(image) for p in paths} == {
+        "pf": 0, "px": 0, "pw": 0, "psi": 0, "pst": 2, "cf": 2, "convergence": 0, "ptheta": 0}
     with pytest.raises(ValueError, match="format"):
         plots.plot_solution(solution, tmp_path, fmt="jpg")
 
@@ -294,7 +299,7 @@ def test_a_failed_fit_is_not_drawn(solution):
 # ----------------------------------------------------------------------------
 
 def _drawn_texts(fig, monkeypatch) -> list:
-    """(text, window extent) of every non-empty Text the draw of ``fig`` at plots.DPI renders."""
+    """(Text, window extent) of every non-empty Text the draw of ``fig`` at plots.DPI renders."""
     import matplotlib.text as mtext
 
     boxes = []
@@ -303,7 +308,7 @@ def _drawn_texts(fig, monkeypatch) -> list:
     def recording(self, renderer):
         draw(self, renderer)
         if self.get_visible() and self.get_text().strip():
-            boxes.append((self.get_text(), self.get_window_extent(renderer)))
+            boxes.append((self, self.get_window_extent(renderer)))
 
     with monkeypatch.context() as m:
         m.setattr(mtext.Text, "draw", recording)
@@ -313,7 +318,7 @@ def _drawn_texts(fig, monkeypatch) -> list:
 
 
 def _layout_problems(fig, monkeypatch) -> list[str]:
-    boxes = _drawn_texts(fig, monkeypatch)
+    boxes = [(t.get_text(), b) for t, b in _drawn_texts(fig, monkeypatch)]
     w, h = fig.canvas.get_width_height()
     out = [f"off the figure: {t!r}" for t, b in boxes
            if b.x0 < -0.5 or b.y0 < -0.5 or b.x1 > w + 0.5 or b.y1 > h + 0.5]
@@ -324,11 +329,24 @@ def _layout_problems(fig, monkeypatch) -> list[str]:
     return out
 
 
+def _short_history(ds):
+    """``ds`` with a convergence history of one decade tick in view (an MSTE solve of a few iterations):
+    matplotlib labels its residual axis at 2, 3, 4, 6 x 10^n too, the widest tick labels of any figure."""
+    it = np.arange(1, 9)
+    residual = 0.15 * 0.8 ** it
+    return ds.drop_dims("iteration").assign(
+        residual=("iteration", residual), residual_lag=("iteration", 1.3 * residual),
+        noise_floor=("iteration", np.full(it.size, 0.04)), ess=("iteration", np.ones(it.size)),
+        wall_time=("iteration", 0.01 * it)).assign_coords(iteration=it)
+
+
 def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
-    """Every figure, of a complete and of a partial solution (missing-data notes, no target) and of
-    one with the longest titles (a non-converged msa-2 of a million grains): each
-    title, axis and tick label and legend entry lies on the figure and clear of every other.  The
-    check fails for the fixed margins made 0.1 in narrower (tick labels run off the edge)."""
+    """Every figure, of a complete and of a partial solution (missing-data notes, no target), of
+    one with the longest titles (a non-converged msa-2 of a million grains) and the convergence
+    figure of a short history (the widest log tick labels): each title, axis and tick label and
+    legend entry lies on the figure and clear of every other.  The check fails for the fixed margins
+    made 0.1 in narrower (tick labels run off the edge), and for the convergence figure's left
+    margin of before (0.75 in: the short history's axis label runs off)."""
     partial = solution.drop_vars(["P_theta_target", "P_theta_target_err", "C_F", "residual_lag", "ess"],
                                  errors="ignore")
     long = solution.copy()  # the longest titles: the bracket goes on a second line
@@ -336,8 +354,52 @@ def test_no_label_is_clipped_or_overlaps(solution, monkeypatch):
     other = synthetic_solution("msa-1", seed=2)
     figures = [(f"{lab} {fn.__name__}", fn(ds)) for lab, ds in (("full", solution), ("partial", partial),
                                                                 ("long", long)) for fn in SINGLE]
+    figures.append(("short plot_convergence", plots.plot_convergence(_short_history(solution))))
     sty = plots._styles(["full", "msa-1"])
     figures += [(fn.__name__, fn({"full": solution, "msa-1": other}, sty))
                 for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
     problems = [f"{name}: {p}" for name, fig in figures for p in _layout_problems(fig, monkeypatch)]
     assert not problems, problems
+
+
+def test_convergence_legend_clears_the_ess_line(solution):
+    """The legend (top right, on the residual axes, under the ESS twin) lies above the highest ESS
+    point, ESS = 1 included: the line ran through the legend's entries with the twin axis up to 1.05."""
+    for ds in (solution, _short_history(solution)):
+        fig = plots.plot_convergence(ds)
+        fig.set_dpi(plots.DPI)
+        fig.canvas.draw()
+        ax, tw = fig.axes
+        legend = ax.get_legend().get_window_extent(fig.canvas.get_renderer())
+        line = tw.lines[0]
+        top = line.get_transform().transform(line.get_xydata())[:, 1].max()
+        assert top + line.get_markersize() * plots.DPI / 72 < legend.y0, (top, legend.y0)
+
+
+def test_curves_pass_clear_of_every_label(monkeypatch):
+    """No point of a curve, within its axes, lies on a drawn text (tick or axis label, legend entry,
+    inset label) of any figure of the reference msa-1.nc or of its overlay with full.nc: their long
+    P_x tails (bins down to 4e-7) put the P_x curves through the inset's "0.0" with the fixed
+    head-room of before (full.nc's too, the same defect: left out, each figure costs ~0.4 s), and
+    the P_f overlay's tails ran through its legend at the lower left.  The layout check above
+    compares text with text only, on a synthetic solution without such tails."""
+    from pathlib import Path
+
+    ref = Path(__file__).parent / "reference"
+    sets = {name: xr.load_dataset(ref / f"{name}.nc") for name in ("full", "msa-1")}
+    sty = plots._styles(sets)
+    figures = [(f"msa-1 {fn.__name__}", fn(sets["msa-1"])) for fn in SINGLE]
+    figures += [(fn.__name__, fn(sets, sty))
+                for fn in (plots._overlay_pf, plots._overlay_px, plots._overlay_pw, plots._overlay_pst)]
+    hits = []
+    for name, fig in figures:
+        drawn = _drawn_texts(fig, monkeypatch)
+        for ax in [a for top in fig.axes for a in (top, *top.child_axes)]:
+            box = ax.bbox
+            for line in ax.lines:
+                xy = line.get_transform().transform(line.get_xydata())
+                xy = xy[np.isfinite(xy).all(1) & (xy[:, 0] >= box.x0) & (xy[:, 0] <= box.x1)
+                        & (xy[:, 1] >= box.y0) & (xy[:, 1] <= box.y1)]  # drawn: clipped to its axes
+                hits += [f"{name}: {line.get_label()[:30]!r} on {t.get_text()[:30]!r}" for t, b in drawn
+                         if ((xy[:, 0] >= b.x0) & (xy[:, 0] <= b.x1) & (xy[:, 1] >= b.y0) & (xy[:, 1] <= b.y1)).any()]
+    assert not hits, hits
