@@ -219,16 +219,6 @@ def test_overlay_tolerates_a_partial_solution(solution, tmp_path):
         _assert_png(p)
 
 
-def test_fast_transform_matches_observables():
-    """The plot's fixed-quadrature Eq. integral agrees with observables.px_from_pf_normalised."""
-    f = _centres(0.0, 6.0, 120)
-    P = ob.chicago_law(f, *PAPER_CHICAGO)
-    x = np.linspace(0.05, 4.0, 6)
-    ref, _ = ob.px_from_pf_normalised(f, P, x)
-    got = plots._px_from_pf_grid(f, P, x)
-    np.testing.assert_allclose(got, ref, rtol=1e-3)
-
-
 # ----------------------------------------------------------------------------
 # formats, error bands, targets, failed fits (issue 14)
 # ----------------------------------------------------------------------------

@@ -49,7 +49,7 @@ from .solution import (plot_cf, plot_convergence, plot_pf, plot_ptheta, plot_pst
                        plot_solution)
 # private, for tests/test_plots.py and studies/figure_benchmark.py (which draw figures one by one)
 from .overlay import _overlay_pf, _overlay_pst, _overlay_pw, _overlay_px, _styles  # noqa: F401
-from .solution import _SOLUTION_FIGURES, _px_from_pf_grid  # noqa: F401
+from .solution import _SOLUTION_FIGURES  # noqa: F401
 
 __all__ = [
     "plot_pf", "plot_px", "plot_pw", "plot_psi", "plot_pst", "plot_cf",

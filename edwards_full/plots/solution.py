@@ -4,8 +4,7 @@ Each ``plot_*`` takes a solution :class:`xarray.Dataset`, draws one paper
 figure (or a diagnostic: convergence, P_theta against its target) with the
 fits the file carries, and writes it when given a path; see
 :mod:`edwards_full.plots` for what each reproduces.  The helpers here serve
-one figure each (the Eq. integral quadrature of P_x, the P_f inset, the tail
-line, the P_theta target).
+one figure each (the P_f inset, the tail line, the P_theta target).
 """
 from __future__ import annotations
 
@@ -48,55 +47,6 @@ def _powerlaw_amplitude(f: np.ndarray, P: np.ndarray, alpha: float,
     if not sel.any():
         return None
     return float(np.exp(np.mean(np.log(P[sel]) - alpha * np.log(f[sel]))))
-
-
-def _px_from_pf_grid(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray, n_u: int = 1501) -> np.ndarray:
-    """Eq. integral on a fixed quadrature: P_x(f_x) from a gridded P_f, isotropic angles.
-
-    The same map as :func:`observables.px_from_pf_normalised` (P_f linearly
-    interpolated and renormalised, zero beyond the last bin edge,
-    <F_x>/<F> = 2/pi), evaluated as
-
-        P_x(f_x) = m_x (2/pi) int_0^{u_max} P_f(m_x f_x cosh u) du,   m_x = (2/pi) <f>,
-
-    with a trapezoid rule of ``n_u`` nodes on [0, u_max], u_max =
-    arccosh(f_top / (m_x f_x)) (the integrand vanishes beyond).  Adaptive
-    quadrature of the kinked interpolant costs seconds per figure; this costs
-    milliseconds and agrees to ~1e-4 relative, ample for a plot.
-
-    Parameters
-    ----------
-    f : ndarray, shape (b,)
-        Uniform bin centres.
-    P_f : ndarray, shape (b,)
-    fx : ndarray, shape (m,)
-        Output points, > 0 (NaN returned elsewhere).
-    n_u : int
-
-    Returns
-    -------
-    ndarray, shape (m,)
-    """
-    f, P = np.asarray(f, float), np.asarray(P_f, float)
-    x = np.asarray(fx, float)
-    dx = float(f[1] - f[0])
-    Z = float(P.sum() * dx)
-    mean = float((f * P).sum() * dx / Z)
-    top = float(f[-1] + 0.5 * dx)
-    mx = 2.0 / np.pi * mean
-    out = np.full(x.shape, np.nan)
-    pos = (x > 0) & np.isfinite(x)
-    X = x[pos] * mx
-    inside = X < top
-    vals = np.zeros(X.shape)
-    if inside.any():
-        umax = np.arccosh(top / X[inside])
-        g = np.linspace(0.0, 1.0, n_u)
-        U = umax[:, None] * g[None, :]
-        integrand = np.interp(X[inside, None] * np.cosh(U), f, P / Z, right=0.0)
-        vals[inside] = np.trapezoid(integrand, dx=1.0, axis=1) * (umax / (n_u - 1))
-    out[pos] = mx * (2.0 / np.pi) * vals
-    return out
 
 
 def _pf_inset(ax: Axes, f: np.ndarray, P: np.ndarray, ds: xr.Dataset | None = None,
@@ -245,7 +195,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         f, Pf = pf
         try:
             good = np.isfinite(Pf)
-            Px = _px_from_pf_grid(f, np.where(good, Pf, 0.0), xx)
+            Px = ob.px_from_pf_normalised(f, np.where(good, Pf, 0.0), xx)[0]
             curves.append((xx, Px, "--", "C2", r"Eq. integral of $P_f$ (solution)"))
         except Exception:  # noqa: BLE001 - a failed transform only drops its curve
             pass
@@ -254,7 +204,7 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
             try:
                 top = max(8.0 * float(f.max()), 40.0)
                 fg = (np.arange(8000) + 0.5) * (top / 8000)  # uniform centres, tail kept
-                Px = _px_from_pf_grid(fg, np.clip(ob.chicago_law(fg, *chi), 0.0, None), xx)
+                Px = ob.px_from_pf_normalised(fg, np.clip(ob.chicago_law(fg, *chi), 0.0, None), xx)[0]
                 curves.append((xx, Px, ":", "C1", r"Eq. integral of the Chicago fit"))
             except Exception:  # noqa: BLE001
                 pass
