@@ -233,6 +233,8 @@ def test_plot_solution_writes_other_formats(solution, tmp_path, fmt, magic):
     image = b"/Subtype /Image" if fmt == "pdf" else b"<image "
     assert {p.stem: p.read_bytes().count(image) for p in paths} == {
         "pf": 0, "px": 0, "pw": 0, "psi": 0, "pst": 2, "cf": 2, "convergence": 0, "ptheta": 0}
+    if fmt == "pdf":  # fonts embedded as TrueType (Type 42): matplotlib's default Type 3 fails journals' checks
+        assert all(b"/Type3" not in p.read_bytes() and b"/FontFile2" in p.read_bytes() for p in paths)
     with pytest.raises(ValueError, match="format"):
         plots.plot_solution(solution, tmp_path, fmt="jpg")
 

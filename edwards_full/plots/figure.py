@@ -19,6 +19,7 @@ import re
 from pathlib import Path
 from typing import NamedTuple
 
+import matplotlib
 from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -111,8 +112,10 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
             engine.execute(fig)
             fig.set_layout_engine(None)
         try:
-            fig.savefig(path, dpi=dpi, format=fmt,
-                        **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}))
+            # PDF fonts as TrueType (Type 42), not matplotlib's default Type 3, which journals' checks refuse
+            with matplotlib.rc_context({"pdf.fonttype": 42}):
+                fig.savefig(path, dpi=dpi, format=fmt,
+                            **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}))
         finally:
             if engine is not None:
                 fig.set_layout_engine(engine)
