@@ -17,8 +17,8 @@ sigmas; NaN for the unweighted fits, whose errors come from the residual scatter
 - ``ok``: an unweighted fit that converged (no chi^2 to judge it by);
 - ``failed``: no fit, not converged within its cost bound (:data:`MAX_EVALUATIONS`), non-finite,
   too few samples, or *degenerate* (two parameters correlated within :data:`DEGENERATE_CORRELATION`
-  of +-1, so not separately determined: e.g. the Bessel fit running off to a1 = -2.7e9, a2 = 6.4e9,
-  where the a0 = 2 term no longer matters).  ``ok`` is False, ``message`` says why; the values are
+  of +-1, so not separately determined: e.g. the Bessel fit running off to |a1|, |a2| ~ 1e9 (values
+  set by rounding), where the a0 = 2 term no longer matters).  ``ok`` is False, ``message`` says why; the values are
   kept as the optimiser left them (NaN where no fit ran) and must not be used.
 """
 from __future__ import annotations
@@ -47,7 +47,18 @@ def bessel_moments(beta: float) -> np.ndarray:
 
 
 def bessel_x_law(fx: np.ndarray, a1: float, a2: float, beta: float, a0: float = 2.0) -> np.ndarray:
-    """Eq. besselfit, normalised: C1 sum_n a_n f^n K_n(beta f), C1 from the moments."""
+    """Eq. besselfit, normalised: C1 sum_n a_n f^n K_n(beta f), C1 from the moments.
+
+    Parameters
+    ----------
+    fx : ndarray, any shape
+        Points > 0 (at 0 the K_0 term diverges: NaN there).
+    a1, a2, beta, a0 : float
+
+    Returns
+    -------
+    ndarray, the shape of ``fx``
+    """
     fx = np.asarray(fx, float)
     a = np.array([a0, a1, a2])
     C1 = 1.0 / float(np.dot(a, bessel_moments(beta)))
@@ -82,8 +93,9 @@ _GL2_NODES, _GL2_WEIGHTS = np.polynomial.legendre.leggauss(3)
 
 #: the most model evaluations one least-squares fit may make, its numerical Jacobian's included (each
 #: refit counts anew): the bound on a fit's cost.  Measured on 20 000-grain solutions of the paper's scene
-#: (full and msa-1): 10 to 390 evaluations a pass (the most: the Chicago fit's first pass); P_st, the dearest
-#: (36 000 points an evaluation), about 4 ms an evaluation on a loaded 2-core box: <= 8 s for its two passes.
+#: (full and msa-1): 10 to 390 evaluations a pass (the most: the Chicago fit's first pass).  The dearest
+#: evaluation is now the Bessel law's (1 194 points, two scaled Bessel functions and an exponential each: about
+#: 0.2 ms with the optimiser's share, 1 000 to 250 000-grain solutions), so a fit's two passes cost <= 0.4 s.
 MAX_EVALUATIONS = 1000
 #: two parameters whose correlation is within this of +-1 are not separately determined (degenerate fit)
 DEGENERATE_CORRELATION = 1e-6
@@ -483,7 +495,8 @@ def fit_pst(s: np.ndarray, t: np.ndarray, P_st: np.ndarray, n_eff: float,
             zs = integrate.quad(lambda u: np.cos(0.5 * np.pi * u) * np.exp(-7.9 * u * u), -1, 1)[0]
             p0 = (5.0 ** 5 / 24.0 / zs, 4.0, 5.0, 7.9)
         S, T = np.meshgrid(s, t, indexing="ij")
-        Sf, Tf, Pf = _clean(S, T, P)
+        good = (np.isfinite(S) & np.isfinite(T) & np.isfinite(P)).ravel()  # the cells fitted
+        Sf, Tf, Pf = S.ravel()[good], T.ravel()[good], P.ravel()[good]
         if Pf.size < 8 or _too_few(n_eff, names):
             return _failed(names, method, f"too few finite cells or samples (n_eff = {n_eff:g})")
         cell = (s[1] - s[0]) * (t[1] - t[0])
@@ -492,8 +505,8 @@ def fit_pst(s: np.ndarray, t: np.ndarray, P_st: np.ndarray, n_eff: float,
         ds, dt = s[1] - s[0], t[1] - t[0]
         # the law is a product g(s) h(t) and the 3 x 3 Gauss-Legendre rule a product rule, so a cell's
         # average is (the s-row's average of g) (the t-column's average of h): 3 (n_s + n_t) evaluations
-        # instead of 9 n_s n_t, on the cells _clean kept
-        row, col = [a.ravel()[np.isfinite(P).ravel()] for a in np.indices(P.shape)]
+        # instead of 9 n_s n_t, on the cells fitted
+        row, col = [a.ravel()[good] for a in np.indices(P.shape)]
         gs = s[:, None] + 0.5 * ds * _GL2_NODES[None, :]
         gt = t[:, None] + 0.5 * dt * _GL2_NODES[None, :]
         gw = 0.5 * _GL2_WEIGHTS

@@ -120,6 +120,10 @@ def pf_from_px(P_X: Callable[[np.ndarray], np.ndarray], F: np.ndarray, *,
     return out.reshape(np.shape(F)) if np.ndim(F) else out
 
 
+#: points of a transform evaluated at once: bounds its (points, knots) temporaries to about 8 MB each
+_CHUNK_CELLS = 2 ** 20
+
+
 def _pieces(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The linear interpolant of P on the uniform centres x as pieces a + b z on [knots[j], knots[j+1]].
 
@@ -138,18 +142,33 @@ def _pieces(x: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.nd
     return knots, a, slope
 
 
+def _at_knots(c: np.ndarray) -> np.ndarray:
+    """sum_j c_j [G(k_{j+1}) - G(k_j)] = sum_i G(k_i) (c_{i-1} - c_i): the coefficients (b + 2,) of G at
+    the knots, for the coefficients ``c`` (b + 1,) of the pieces (zero outside them)."""
+    return np.concatenate([[0.0], c]) - np.concatenate([c, [0.0]])
+
+
+def _by_chunks(X: np.ndarray, knots: np.ndarray, fn) -> np.ndarray:
+    """``fn(X_chunk[:, None], R)``, R = max(knots, X) / X (chunk, b + 2), over chunks of ``X`` (m,)."""
+    out = np.empty(X.shape)
+    step = max(1, _CHUNK_CELLS // knots.size)
+    for lo in range(0, X.size, step):
+        Xc = X[lo:lo + step, None]
+        out[lo:lo + step] = fn(Xc, np.maximum(knots[None, :], Xc) / Xc)
+    return out
+
+
 def _px_of_pieces(x: np.ndarray, P: np.ndarray, X: np.ndarray) -> np.ndarray:
     """(2/pi) int_X^inf P(F) / sqrt(F^2 - X^2) dF of the interpolant :func:`_pieces`, exactly.
 
     On a piece a + b F the integral is a acosh(F/X) + b sqrt(F^2 - X^2) between its ends (clipped
-    below at X).  ``X`` (m,) > 0; returns (m,).
+    below at X), summed over the pieces as acosh and sqrt at each knot times the change of a and b
+    there (:func:`_at_knots`): one acosh and one sqrt a knot.  ``X`` (m,) > 0; returns (m,).
     """
     knots, a, b = _pieces(x, P)
-    Xc = X[:, None]
-    lo, hi = np.maximum(knots[None, :-1], Xc), np.maximum(knots[None, 1:], Xc)
-    val = a * (np.arccosh(hi / Xc) - np.arccosh(lo / Xc)) + b * (np.sqrt(hi * hi - Xc * Xc)
-                                                                  - np.sqrt(lo * lo - Xc * Xc))
-    return (2.0 / np.pi) * val.sum(axis=1)
+    ca, cb = _at_knots(a), _at_knots(b)
+    return (2.0 / np.pi) * _by_chunks(X, knots, lambda Xc, R: np.arccosh(R) @ ca
+                                      + Xc[:, 0] * (np.sqrt(R * R - 1.0) @ cb))
 
 
 def _pf_of_pieces(x: np.ndarray, P: np.ndarray, F: np.ndarray) -> np.ndarray:
@@ -157,18 +176,18 @@ def _pf_of_pieces(x: np.ndarray, P: np.ndarray, F: np.ndarray) -> np.ndarray:
 
     On a piece a + b X its antiderivative is F [(a + b X - P(F)) / sqrt(X^2 - F^2) - b acosh(X/F)];
     the first term cancels at every knot where the interpolant is continuous and vanishes at X = F
-    and at infinity, leaving the jump at the last bin edge:
-    P_F(F) = F [P[-1] / sqrt(top^2 - F^2) - sum_j b_j (acosh(hi_j/F) - acosh(lo_j/F))], zero beyond
-    the top.  ``F`` (m,) > 0; returns (m,).
+    and at infinity, leaving the jump at the last bin edge (top):
+    P_F(F) = F [P[-1] / sqrt(top^2 - F^2) - sum_j b_j (acosh(hi_j/F) - acosh(lo_j/F))], the pieces
+    clipped below at F.  It is zero at and beyond the top and grows like 1/sqrt(top - F) just below it
+    (the jump of the truncated law).  ``F`` (m,) > 0; returns (m,).
     """
     knots, _, b = _pieces(x, P)
+    cb = _at_knots(b)
     top = knots[-1]
     out = np.zeros(F.shape)
     inside = F < top
-    Fc = F[inside, None]
-    lo, hi = np.maximum(knots[None, :-1], Fc), np.maximum(knots[None, 1:], Fc)
-    ramps = (b * (np.arccosh(hi / Fc) - np.arccosh(lo / Fc))).sum(axis=1)
     Fi = F[inside]
+    ramps = _by_chunks(Fi, knots, lambda Fc, R: np.arccosh(R) @ cb)
     out[inside] = Fi * (P[-1] / np.sqrt(top * top - Fi * Fi) - ramps)
     return out
 
@@ -195,11 +214,13 @@ def px_from_pf_normalised(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray | None 
         Uniform bin centres.
     P_f : ndarray, shape (b,)
     fx : ndarray, shape (m,), optional
-        Output points (default ``f``).
+        Output points (default ``f``): 0 gives inf (the log divergence of P_x where P_f(0) > 0; NaN
+        where P_f[0] = 0), negative and NaN points NaN, +inf 0.
 
     Returns
     -------
     P_x : ndarray, shape (m,)
+        (shape (1,) for a scalar ``fx``, as :func:`px_from_pf`)
     r : float
         <F_x> / <F> used (2/pi).
     """
@@ -211,10 +232,11 @@ def px_from_pf_normalised(f: np.ndarray, P_f: np.ndarray, fx: np.ndarray | None 
     mx = r * m
     x = np.atleast_1d(fx * mx)
     out = np.full(x.shape, np.nan)
-    pos = x > 0
+    pos = (x > 0) & np.isfinite(x)
     out[pos] = _px_of_pieces(f, P, x[pos])
     out[x == 0] = np.inf if P[0] > 0 else np.nan  # the log divergence of P_X at 0
-    return mx * out.reshape(np.shape(fx)), r
+    out[np.isposinf(x)] = 0.0
+    return mx * (out.reshape(np.shape(fx)) if np.ndim(fx) else out), r
 
 
 def pf_from_px_normalised(fx: np.ndarray, P_fx: np.ndarray, f: np.ndarray | None = None
@@ -231,11 +253,14 @@ def pf_from_px_normalised(fx: np.ndarray, P_fx: np.ndarray, f: np.ndarray | None
         Uniform bin centres.
     P_fx : ndarray, shape (b,)
     f : ndarray, shape (m,), optional
-        Output points (> 0; default ``fx``).
+        Output points (> 0, NaN elsewhere; default ``fx``).  P_f is 0 where f <F> is at or beyond the
+        input grid's last edge (P_x is zero there) and grows like 1/sqrt(edge - f <F>) just below it:
+        the inverse of the law's truncation.
 
     Returns
     -------
     P_f : ndarray, shape (m,)
+        (shape (1,) for a scalar ``f``, as :func:`pf_from_px`)
     r : float
         <F_x> / <F> used (2/pi).
     """
@@ -249,4 +274,4 @@ def pf_from_px_normalised(fx: np.ndarray, P_fx: np.ndarray, f: np.ndarray | None
     out = np.full(F.shape, np.nan)
     pos = F > 0
     out[pos] = _pf_of_pieces(fx, P, F[pos])
-    return mF * out.reshape(np.shape(f)), r
+    return mF * (out.reshape(np.shape(f)) if np.ndim(f) else out), r

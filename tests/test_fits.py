@@ -88,6 +88,8 @@ def test_the_laws_fast_forms_equal_their_definitions():
     P = (fits.pst_law(gs, gt, *true) * 0.25 * weights[:, None] * weights[None, :]).sum(axis=(2, 3))
     P[3, 10:20] = np.nan
     fit = fits.fit_pst(s, t, P, 1e6, p0=(30.0, 3.5, 4.5, 7.0))
+    # noise-free least squares converges to ~1e-9 in the parameters (chi^2 ~ 1e-16); a cell average wrong
+    # by a share eps ~ 1e-3 of P (a mispaired cell, a missing weight) gives chi^2 ~ sum (eps P / sigma)^2 >> 1
     assert fit["chi2"] < 1e-12, fit["chi2"]
     np.testing.assert_allclose([fit[n] for n in "Apqc"], true, rtol=1e-7)
 

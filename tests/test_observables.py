@@ -165,9 +165,11 @@ def test_normalised_wrappers_exponential():
 def test_gridded_transforms_are_the_interpolants_exact_transforms():
     """The normalised wrappers integrate the linear interpolant in closed form.  Against a brute-force
     reference (20-node Gauss-Legendre on every piece between knots, in u = acosh(F/X) for the integral
-    and in sqrt(X - F) for the inverse, both smooth there) on a noisy grid: agreement to 1e-10, which a
-    quadrature of the interpolant (1e-8 here) or a wrong piece (a slope, the flat ends, the jump to zero
-    at the last edge) cannot give."""
+    and in sqrt(X - F) for the inverse, both smooth there) on a noisy grid: agreement to 1e-10 (the
+    integral) and 1e-9 (the inverse: its reference loses digits to the (X^2 - F^2)^(-3/2) near F), which
+    a quadrature of the interpolant (1e-8 here) or a wrong piece (a slope, the flat ends, the jump to
+    zero at the last edge) cannot give.  Beyond the last edge both are 0; P_x(0) is the log
+    divergence; a scalar point gives shape (1,), as px_from_pf and pf_from_px do."""
     rng = np.random.default_rng(0)
     f = np.arange(0.02, 8.0, 0.04)  # centres of bins of 0.04 on [0, 8]
     P = np.exp(-f) * (1 + 0.1 * rng.standard_normal(f.size))
@@ -204,6 +206,11 @@ def test_gridded_transforms_are_the_interpolants_exact_transforms():
     got, _ = ob.pf_from_px_normalised(f, P, F / mF)
     want = np.array([mF * inverse(x) for x in F])
     np.testing.assert_allclose(got, want, rtol=1e-9)
+    beyond = np.array([8.5, np.inf]) / mx  # past the last edge (8) in the integral's units, and +inf
+    assert ob.px_from_pf_normalised(f, P, beyond)[0].tolist() == [0.0, 0.0]
+    assert ob.pf_from_px_normalised(f, P, np.array([8.5]) / mF)[0].tolist() == [0.0]
+    assert np.isposinf(ob.px_from_pf_normalised(f, P, np.array([0.0]))[0][0])
+    assert ob.px_from_pf_normalised(f, P, 1.0)[0].shape == ob.pf_from_px_normalised(f, P, 1.0)[0].shape == (1,)
 
 
 def test_paper_normalised_integral_not_normalised():

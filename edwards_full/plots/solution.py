@@ -203,7 +203,9 @@ def plot_px(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
         if chi is not None:
             try:
                 top = max(8.0 * float(f.max()), 40.0)
-                fg = (np.arange(8000) + 0.5) * (top / 8000)  # uniform centres, tail kept
+                # uniform centres, tail kept; the transform is exact on the interpolant, whose error on 2000
+                # nodes (3e-4 against 8000) a curve on a log axis cannot show: 8 ms against 47
+                fg = (np.arange(2000) + 0.5) * (top / 2000)
                 Px = ob.px_from_pf_normalised(fg, np.clip(ob.chicago_law(fg, *chi), 0.0, None), xx)[0]
                 curves.append((xx, Px, ":", "C1", r"Eq. integral of the Chicago fit"))
             except Exception:  # noqa: BLE001
