@@ -60,6 +60,18 @@ def max_thread_count() -> int:
     return int(_nb.config.NUMBA_NUM_THREADS)
 
 
+def threads_started() -> bool:
+    """Whether this process has launched numba's thread pool (a parallel kernel has run): after that a
+    fork is unsafe (the child would inherit the pool's locks, not its threads).  True where unknown."""
+    if not AVAILABLE:
+        return False
+    try:
+        from numba.np.ufunc import parallel
+    except ImportError:  # pragma: no cover - another numba layout
+        return True
+    return bool(getattr(parallel, "_is_initialized", True))
+
+
 def concurrent_calls_safe() -> bool:
     """Whether kernels may run in several Python threads at once (not under numba's workqueue layer)."""
     if not AVAILABLE:

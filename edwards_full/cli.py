@@ -187,8 +187,8 @@ def _write_partial(sol, out: Path, why: str) -> None:
         sys.stderr.write(f"edwards-full: {why}; {err}\n")
         return
     kept = f"; {out} is unchanged" if out.exists() else ""
-    sys.stderr.write(f"edwards-full: {why}; wrote what was computed to {where} (converged = 0, fits skipped)"
-                     f"{kept}\n")
+    sys.stderr.write(f"edwards-full: {why}; wrote what was computed to {where} (converged = "
+                     f"{int(sol.result.converged)}, fits skipped){kept}\n")
 
 
 def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bool, start=None,
@@ -225,7 +225,11 @@ def _run_solve(scene, cfg, seed: int, out: Path, figures: Path | None, quiet: bo
         name = "SIGTERM" if received() == _signal.SIGTERM else "Ctrl-C"
         _write_partial(sol, out, f"interrupted ({name}) at iteration {len(sol.result.history['residual'])}")
         raise Terminated() if name == "SIGTERM" else KeyboardInterrupt()
-    sol.to_netcdf(out)
+    try:
+        sol.to_netcdf(out)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM while the outputs were built: the finished solve is kept
+        _write_partial(sol, out, "interrupted while its file was written")
+        raise
     if not quiet:
         sys.stderr.write(f"[{label}] {sol.result.message}; wrote {out} ({time.perf_counter() - t0:.1f} s)\n")
     if figures is not None:
@@ -306,7 +310,8 @@ def _cmd_scene(args) -> int:
 
 def _main_child(scene, cfg, seed: int, out: Path, figures: Path, quiet: bool, figure_options: dict,
                 invocation_text: str) -> None:
-    """The MSTE of the main job in its own process (spawned): solve, file, figures; exits 0, 3 or 130/143.
+    """The MSTE of the main job in its own process (:func:`_child_context`): solve, file, figures; exits 0,
+    3 or 130/143.
 
     Its own process, not a thread: warnings, signals and the kernels' thread pool are per process, and
     a Ctrl-C reaches both processes (each writes what it computed).
@@ -322,6 +327,20 @@ def _main_child(scene, cfg, seed: int, out: Path, figures: Path, quiet: bool, fi
         sys.exit(exit_status(err))
     except SolverFailure:
         sys.exit(3)
+
+
+def _child_context():
+    """How the main job starts the MSTE's process: fork on Linux while this process has no other thread
+    and has run no parallel kernel (the child starts with every module imported: measured 0.7-1.3 s of
+    the job's 17-19 s, the child's 2.5 s of imports no longer beside the full solve), else spawn."""
+    import multiprocessing
+    import threading
+
+    from . import _kernels
+
+    if sys.platform.startswith("linux") and threading.active_count() == 1 and not _kernels.threads_started():
+        return multiprocessing.get_context("fork")
+    return multiprocessing.get_context("spawn")
 
 
 @command("main", "the main job: full solve of the paper's scene with the MSTE beside it",
@@ -340,8 +359,6 @@ def _cmd_main(args) -> int:
     file and figures fit beside it.  Both write the files a serial run writes, bit for bit (the
     kernels' sums do not depend on the threads they run on).
     """
-    import multiprocessing
-
     from .io import read
     from .plots import plot_overlay
     from .provenance import current_invocation
@@ -362,9 +379,11 @@ def _cmd_main(args) -> int:
     t0 = time.perf_counter()
     paths = {m: (outdir / f"{m}.nc", outdir / f"figures_{m}") for m in MAIN_METHODS}
     beside = [m for m in MAIN_METHODS if m != "full"] if not args.serial else []
-    children = {m: multiprocessing.get_context("spawn").Process(
+    children = {m: _child_context().Process(
         target=_main_child, args=(scene, configs[m], seed, *paths[m], args.quiet, figure_options,
                                   current_invocation() or ""), name=f"edwards-full main {m}") for m in beside}
+    sys.stdout.flush()
+    sys.stderr.flush()  # a forked child must not write this process's buffered text again
     for child in children.values():
         child.start()
     datasets = {}

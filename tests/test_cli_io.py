@@ -85,14 +85,26 @@ def test_solve_writes_a_solution_with_every_required_name(tmp_path, capsys):
     assert len(list(figs.glob("*.png"))) == 8
 
 
-def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_path):
+@pytest.mark.parametrize("how", ["fork", "spawn"])
+def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_path, how):
     """The main job solves the MSTE in a second process beside the full solver: its files are those of the
     same solves in this process, bit for bit but for the run's provenance and wall clock (a process that
-    drew other numbers, or wrote before its solve ended, differs), with every figure."""
+    drew other numbers, or wrote before its solve ended, differs), with every figure.  A fresh command
+    forks that process (no kernel has run yet); this test process, whose kernels' threads run, spawns it."""
+    from edwards_full import _kernels
+    from edwards_full.cli import _child_context
     from edwards_full.provenance import PER_RUN
 
     out = tmp_path / "main"
-    assert main(["main", "--grains", "3000", "--seed", "2", "--out", str(out), "--quiet"]) == 0
+    argv = ["main", "--grains", "3000", "--seed", "2", "--out", str(out), "--quiet"]
+    if how == "fork":
+        r = subprocess.run([sys.executable, "-m", "edwards_full", *argv], capture_output=True, text=True, timeout=600)
+        assert r.returncode == 0, r.stderr
+    else:
+        solve(Scene(), SolverConfig(method="full", n_grains=300, k=4, max_iter=2, min_iter=1), seed=1)  # threads run
+        if _kernels.enabled():
+            assert _kernels.threads_started() and _child_context().get_start_method() == "spawn"
+        assert main(argv) == 0
     for fig in ("figures_full", "figures_msa-1"):
         assert len(list((out / fig).glob("*.png"))) == 8
     assert len(list((out / "figures_overlay").glob("*.png"))) == 4
@@ -153,6 +165,30 @@ def test_checkpoint_resume_reproduces_the_run(tmp_path):
         solve(Scene(), SolverConfig(**{**base, "k": 8}), seed=3, resume=ck)
     with pytest.raises(CheckpointError, match="seed 3, not 4"):
         solve(Scene(), SolverConfig(**base, max_iter=10), seed=4, resume=ck)
+
+
+def test_an_interrupt_while_the_file_is_written_keeps_the_finished_solve(tmp_path, monkeypatch, capsys):
+    """Ctrl-C (or SIGTERM) after the solve, while its outputs are built: the converged solve is written
+    beside --out as a partial file (fits skipped, converged = 1), and the interrupt goes on."""
+    from edwards_full import api
+    from edwards_full.cli import _run_solve
+
+    real, calls = api.Solution.to_netcdf, []
+
+    def interrupted_once(self, path):
+        calls.append(path)
+        if len(calls) == 1:
+            raise KeyboardInterrupt
+        return real(self, path)
+
+    monkeypatch.setattr(api.Solution, "to_netcdf", interrupted_once)
+    out = tmp_path / "x.nc"
+    with pytest.raises(KeyboardInterrupt):
+        _run_solve(Scene(), SolverConfig(method="msa-1", n_grains=500, max_iter=12, min_iter=3, tol=3.0), 1, out,
+                   None, True)
+    assert not out.exists() and calls[1] == tmp_path / "x.partial.nc"
+    assert read(calls[1]).attrs["converged"] == 1
+    assert "interrupted while its file was written" in capsys.readouterr().err
 
 
 def test_python_m_entry_point():
