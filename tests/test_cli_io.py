@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -101,7 +102,9 @@ def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_
         r = subprocess.run([sys.executable, "-m", "edwards_full", *argv], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr
     else:
-        solve(Scene(), SolverConfig(method="full", n_grains=300, k=4, max_iter=2, min_iter=1), seed=1)  # threads run
+        with warnings.catch_warnings():  # a tiny solve that only starts the kernels' threads: its warnings are moot
+            warnings.simplefilter("ignore")
+            solve(Scene(), SolverConfig(method="full", n_grains=300, k=4, max_iter=2, min_iter=1), seed=1)
         if _kernels.enabled():
             assert _kernels.threads_started() and _child_context().get_start_method() == "spawn"
         assert main(argv) == 0
