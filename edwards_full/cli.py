@@ -382,6 +382,12 @@ def _cmd_main(args) -> int:
     children = {m: _child_context().Process(
         target=_main_child, args=(scene, configs[m], seed, *paths[m], args.quiet, figure_options,
                                   current_invocation() or ""), name=f"edwards-full main {m}") for m in beside}
+    if beside:
+        # two processes share the cores: OpenMP's idle threads sleep at once instead of spinning through the
+        # serial parts (read when the kernels' first parallel call loads libgomp, so before any; a user's
+        # setting stands).  Measured: 15.3-16.1 s against 15.9-16.8 s wall, 1.8 s less CPU, 3 pairs; a lone
+        # solve is 0.2-0.5 s slower so (the threads' wake-up), hence here only
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
     sys.stdout.flush()
     sys.stderr.flush()  # a forked child must not write this process's buffered text again
     for child in children.values():
