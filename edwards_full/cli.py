@@ -43,6 +43,9 @@ EXIT_OUTPUT = 74
 
 #: the main job: the MSTE beside the full solver, on the paper's scene
 MAIN_METHODS = ("msa-1", "full")
+#: the full solution's figures (plots.SOLUTION_FIGURE_NAMES) the main job's MSTE process draws with the
+#: overlay, once its own are done and the full file is written; the main process draws the rest meanwhile
+CHILD_FIGURES = ("px", "pst")
 
 __all__ = ["main", "build_parser", "sample_command", "COMMANDS", "command", "arg"]
 
@@ -309,12 +312,14 @@ def _cmd_scene(args) -> int:
 
 
 def _main_child(scene, cfg, seed: int, out: Path, figures: Path, quiet: bool, figure_options: dict,
-                invocation_text: str) -> None:
+                invocation_text: str, jobs=None) -> None:
     """The MSTE of the main job in its own process (:func:`_child_context`): solve, file, figures; exits 0,
     3 or 130/143.
 
     Its own process, not a thread: warnings, signals and the kernels' thread pool are per process, and
-    a Ctrl-C reaches both processes (each writes what it computed).
+    a Ctrl-C reaches both processes (each writes what it computed).  Then, given ``jobs`` (a queue),
+    it waits for the full solver's file and draws the figures of it named there (``only``) and the
+    overlay, while the main process draws the others.
     """
     from .interrupts import exit_status, terminate_as_interrupt
     from .provenance import invocation
@@ -322,11 +327,35 @@ def _main_child(scene, cfg, seed: int, out: Path, figures: Path, quiet: bool, fi
     terminate_as_interrupt()
     try:
         with invocation(invocation_text):
-            _run_solve(scene, cfg, seed, out, figures, quiet, figure_options=figure_options)
+            sol = _run_solve(scene, cfg, seed, out, figures, quiet, figure_options=figure_options)
+            job = _next_job(jobs) if jobs is not None else None
+            if job is not None:  # the full file is written: its share of the figures, and the overlay
+                from .io import read
+                from .plots import plot_overlay, plot_solution
+
+                full_path, full_figures, overlay, only = job
+                full = read(full_path)
+                plot_solution(full, full_figures, only=only, **figure_options)
+                datasets = {cfg.method: sol.dataset, "full": full}
+                plot_overlay({m: datasets[m] for m in MAIN_METHODS}, overlay, **figure_options)
     except KeyboardInterrupt as err:
         sys.exit(exit_status(err))
     except SolverFailure:
         sys.exit(3)
+
+
+def _next_job(jobs):
+    """The next item of ``jobs``, or None once the process that started this one is gone (killed: no
+    file will come, and this process must not wait for ever)."""
+    import queue
+
+    parent = os.getppid()
+    while True:
+        try:
+            return jobs.get(timeout=1.0)
+        except queue.Empty:
+            if os.getppid() != parent:
+                return None
 
 
 def _child_context():
@@ -379,9 +408,11 @@ def _cmd_main(args) -> int:
     t0 = time.perf_counter()
     paths = {m: (outdir / f"{m}.nc", outdir / f"figures_{m}") for m in MAIN_METHODS}
     beside = [m for m in MAIN_METHODS if m != "full"] if not args.serial else []
-    children = {m: _child_context().Process(
+    ctx = _child_context()
+    jobs = ctx.Queue() if beside else None
+    children = {m: ctx.Process(
         target=_main_child, args=(scene, configs[m], seed, *paths[m], args.quiet, figure_options,
-                                  current_invocation() or ""), name=f"edwards-full main {m}") for m in beside}
+                                  current_invocation() or "", jobs), name=f"edwards-full main {m}") for m in beside}
     if beside:
         # two processes share the cores: OpenMP's idle threads sleep at once instead of spinning through the
         # serial parts (read when the kernels' first parallel call loads libgomp, so before any; a user's
@@ -396,8 +427,16 @@ def _cmd_main(args) -> int:
     try:
         for method in MAIN_METHODS:
             if method not in children:
-                datasets[method] = _run_solve(scene, configs[method], seed, *paths[method], args.quiet,
-                                              figure_options=figure_options).dataset
+                out, figures = paths[method]
+                datasets[method] = _run_solve(scene, configs[method], seed, out, None if children else figures,
+                                              args.quiet, figure_options=figure_options).dataset
+        if children:  # the full file is written: the MSTE's process draws the overlay and a share of its figures
+            jobs.put((*paths["full"], outdir / "figures_overlay", CHILD_FIGURES))
+            jobs.close()
+            from .plots import SOLUTION_FIGURE_NAMES, plot_solution
+
+            plot_solution(datasets["full"], paths["full"][1],
+                          only=[n for n in SOLUTION_FIGURE_NAMES if n not in CHILD_FIGURES], **figure_options)
         for method, child in children.items():
             child.join()
             if child.exitcode != 0:
@@ -411,7 +450,8 @@ def _cmd_main(args) -> int:
             child.join(60)
         raise
     datasets = {m: datasets[m] for m in MAIN_METHODS}  # the legend's order
-    plot_overlay(datasets, outdir / "figures_overlay", **figure_options)
+    if not children:
+        plot_overlay(datasets, outdir / "figures_overlay", **figure_options)
     if not args.quiet:
         for m, ds in datasets.items():
             f0 = float(ds.f[0])

@@ -239,6 +239,15 @@ def test_plot_solution_writes_other_formats(solution, tmp_path, fmt, magic):
         plots.plot_solution(solution, tmp_path, fmt="jpg")
 
 
+def test_plot_solution_draws_only_the_figures_named(solution, tmp_path):
+    paths = plots.plot_solution(solution, tmp_path, dpi=40, only=("psi", "cf"))
+    assert [p.name for p in paths] == ["psi.png", "cf.png"] and sorted(q.name for q in tmp_path.iterdir()) == [
+        "cf.png", "psi.png"]
+    assert plots.SOLUTION_FIGURE_NAMES[:2] == ("pf", "px") and len(plots.SOLUTION_FIGURE_NAMES) == 8
+    with pytest.raises(ValueError, match="no figure pdf"):
+        plots.plot_solution(solution, tmp_path, only=("pdf",))
+
+
 def test_dpi_sets_the_raster_size(solution, tmp_path):
     from matplotlib.image import imread
 

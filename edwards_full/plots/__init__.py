@@ -45,8 +45,8 @@ from .figure import (DPI, FORMATS, MINOR_TICK_DECADES, PNG_COMPRESS_LEVEL, TITLE
                      PathLike, new_figure, save_figure)
 from .common import PF_BAND_LABEL  # noqa: F401
 from .overlay import plot_overlay
-from .solution import (plot_cf, plot_convergence, plot_pf, plot_ptheta, plot_pst, plot_psi, plot_pw, plot_px,
-                       plot_solution)
+from .solution import (SOLUTION_FIGURE_NAMES, plot_cf, plot_convergence, plot_pf, plot_ptheta, plot_pst,  # noqa: F401
+                       plot_psi, plot_pw, plot_px, plot_solution)
 # private, for tests/test_plots.py and studies/figure_benchmark.py (which draw figures one by one)
 from .overlay import _overlay_pf, _overlay_pst, _overlay_pw, _overlay_px, _styles  # noqa: F401
 from .solution import _SOLUTION_FIGURES  # noqa: F401

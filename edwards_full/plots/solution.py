@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import xarray as xr
@@ -562,9 +563,12 @@ _SOLUTION_FIGURES = (
     ("pst.png", plot_pst), ("cf.png", plot_cf), ("convergence.png", plot_convergence),
     ("ptheta.png", plot_ptheta),
 )
+#: the names of plot_solution's figures, in its order (its files are <name>.<fmt>)
+SOLUTION_FIGURE_NAMES = tuple(Path(name).stem for name, _ in _SOLUTION_FIGURES)
 
 
-def plot_solution(ds: xr.Dataset, outdir: PathLike, fmt: str = "png", dpi: float | None = None) -> list[Path]:
+def plot_solution(ds: xr.Dataset, outdir: PathLike, fmt: str = "png", dpi: float | None = None,
+                  only: Sequence[str] | None = None) -> list[Path]:
     """Write every single-solution figure into ``outdir`` (created if needed).
 
     Parameters
@@ -574,18 +578,25 @@ def plot_solution(ds: xr.Dataset, outdir: PathLike, fmt: str = "png", dpi: float
     fmt : {"png", "pdf", "svg"}
     dpi : float, optional
         Default :data:`DPI`.
+    only : sequence of str, optional
+        Just these figures (names as below), e.g. to share a solution's figures between processes.
 
     Returns
     -------
     list of Path
         ``pf``, ``px``, ``pw``, ``psi``, ``pst``, ``cf``, ``convergence``,
-        ``ptheta`` (``.png`` or ``fmt``) in ``outdir``.
+        ``ptheta`` (``.png`` or ``fmt``) in ``outdir``, those of ``only`` if given.
     """
     _check_format(fmt, dpi)
+    unknown = sorted(set(only or ()) - set(SOLUTION_FIGURE_NAMES))
+    if unknown:
+        raise ValueError(f"no figure {', '.join(unknown)}: the figures are {', '.join(SOLUTION_FIGURE_NAMES)}")
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     paths = []
     for name, fn in _SOLUTION_FIGURES:
+        if only is not None and Path(name).stem not in only:
+            continue
         p = outdir / f"{Path(name).stem}.{fmt}"
         save_figure(fn(ds), p, dpi)
         paths.append(p)
