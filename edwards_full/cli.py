@@ -383,10 +383,12 @@ def _child_context():
 def _cmd_main(args) -> int:
     """The README's main job: the paper's scene by the full solver, with the MSTE beside it.
 
-    The MSTE runs in a second process while the full solver runs here: the full solve keeps about one
+    The MSTE runs in a second process while the full solver runs here: the full solve keeps about 1.7
     of two cores busy on average (its serial parts: the density, the driver), so the MSTE's solve,
-    file and figures fit beside it.  Both write the files a serial run writes, bit for bit (the
-    kernels' sums do not depend on the threads they run on).
+    file and figures fit beside it; when the full file is written, that process draws the overlay and
+    :data:`CHILD_FIGURES` of the full solution while this one draws the rest.  Both write the files a
+    serial run (``--serial``) writes, bit for bit (the kernels' sums do not depend on the threads they
+    run on).
     """
     from .io import read
     from .plots import plot_overlay
