@@ -97,7 +97,7 @@ def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_
     from edwards_full.provenance import PER_RUN
 
     out = tmp_path / "main"
-    argv = ["main", "--grains", "3000", "--seed", "2", "--out", str(out), "--quiet"]
+    argv = ["main", "--grains", "1500", "--seed", "2", "--out", str(out), "--quiet"]
     if how == "fork":
         r = subprocess.run([sys.executable, "-m", "edwards_full", *argv], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr
@@ -112,7 +112,7 @@ def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_
         assert len(list((out / fig).glob("*.png"))) == 8
     assert len(list((out / "figures_overlay").glob("*.png"))) == 4
     for method in ("full", "msa-1"):
-        solve(Scene(), SolverConfig(method=method, n_grains=3000), seed=2).to_netcdf(tmp_path / f"{method}.nc")
+        solve(Scene(), SolverConfig(method=method, n_grains=1500), seed=2).to_netcdf(tmp_path / f"{method}.nc")
         a, b = (read(p).drop_vars("wall_time") for p in (out / f"{method}.nc", tmp_path / f"{method}.nc"))
         for ds in (a, b):
             for key in PER_RUN:
