@@ -1,6 +1,7 @@
 """Full transport solution against the MSTE on the same scene, grains and seeds.
 
-    python -m studies.full_vs_msa --grains 250000 --seeds 4 --out data/full_vs_msa.nc --figures data/figures
+    python -m studies.full_vs_msa --grains 250000 --seeds 4 --out data/full_vs_msa.nc --figures data/figures_full_vs_msa \
+        --markdown data/full_vs_msa.md
 
 Writes one NetCDF dataset (the rows of docs/DESIGN.md, "What the paper reports", for both methods, per
 seed, with means and standard errors, plus both first-seed P_f, P_fx, P_w and

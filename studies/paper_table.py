@@ -135,13 +135,23 @@ def distances(pfs: dict, runs: list[str], seeds: list[int]) -> dict:
     return out
 
 
+def _cell(values: np.ndarray, mean: float, se: float) -> str:
+    """mean +- SE; a value no seed gave (a fit flagged failed) says so, as does a mean over fewer seeds."""
+    ok = int(np.isfinite(values).sum())
+    if ok == 0:
+        return "failed (every seed)"
+    text = f"{mean:.4g} ± {se:.2g}"
+    return text if ok == values.size else f"{text} ({ok} of {values.size} seeds)"
+
+
 def markdown(ds: xr.Dataset) -> str:
     runs = list(ds.run.values)
     head = "| quantity | paper | " + " | ".join(runs) + " |\n|---|---|" + "---|" * len(runs) + "\n"
     lines = []
     for r, name in enumerate(ds.row.values):
         p = ds.paper.values[r]
-        cells = [f"{ds['mean'].values[i, r]:.4g} ± {ds.stderr.values[i, r]:.2g}" for i in range(len(runs))]
+        cells = [_cell(ds.value.values[i, :, r], ds["mean"].values[i, r], ds.stderr.values[i, r])
+                 for i in range(len(runs))]
         lines.append(f"| {name} | {'' if np.isnan(p) else f'{p:.4g}'} | " + " | ".join(cells) + " |")
     return head + "\n".join(lines) + "\n"
 
