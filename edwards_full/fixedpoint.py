@@ -37,7 +37,7 @@ import time
 import warnings
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
@@ -57,13 +57,47 @@ def residual_grid() -> np.ndarray:
     return np.linspace(0.0, 8.0, 161)
 
 
-def pf_histogram(sample: GrainSample, edges: np.ndarray | None = None) -> np.ndarray:
-    """Histogram density of f = F/<F> over all weighted contacts, on ``edges``."""
-    edges = residual_grid() if edges is None else edges
-    F, _, w = sample.contacts()
-    mean = np.average(F, weights=w)
-    dens, _ = np.histogram(F / mean, bins=edges, weights=w)
-    return dens / (w.sum() * np.diff(edges))
+def pf_histogram(sample: GrainSample | Sequence[GrainSample], edges: np.ndarray | None = None) -> np.ndarray:
+    """Histogram density of f = F/<F> over all weighted contacts, on ``edges``.
+
+    Parameters
+    ----------
+    sample : GrainSample, or a sequence of them
+        A sequence is read as one sample, the parts joined (e.g. :meth:`DriverResult.pooled_parts`:
+        a solve's pooled iterations, without the pool of all their candidates).
+    edges : ndarray, shape (b + 1,), optional
+        Default :func:`residual_grid`.  Uniform edges are binned by arithmetic, in blocks of contacts
+        (:meth:`GrainSample.contact_chunks`, :func:`density.uniform_histogram`): no array of every
+        contact, no sort (a 250 000-grain full solution's 1.3 x 10^8 pooled contacts took about 10 s
+        through ``np.histogram``).
+
+    Returns
+    -------
+    ndarray, shape (b,)
+        The density (contacts beyond the edges count in the normalisation, not in a bin).
+    """
+    from .density import uniform_histogram
+
+    edges = residual_grid() if edges is None else np.asarray(edges, float)
+    parts = list(sample) if isinstance(sample, (list, tuple)) else [sample]
+    uniform = np.allclose(np.diff(edges), (edges[-1] - edges[0]) / (edges.size - 1))
+    sw = swf = 0.0
+    for g in parts:  # <F>: a candidate's 4 forces sum to t (sum c + s sum d) / 2, each carrying its weight
+        if isinstance(g, GrainSample):
+            G = 0.5 * (g.statics.c.sum(axis=1)[:, None] + g.s * g.statics.d.sum(axis=1)[:, None]) * g.t
+            swf += float(np.einsum("nk,nk->", g.weight, G))
+            sw += 4.0 * float(g.weight.sum())
+        else:  # a z-sample: its contacts block by block
+            for F, w in g.contact_chunks("F"):
+                swf += float(np.einsum("i,i->", w, F))
+                sw += float(np.sum(w))
+    mean = swf / sw
+    dens = np.zeros(edges.size - 1)
+    for g in parts:
+        for F, w in g.contact_chunks("F"):
+            dens += (uniform_histogram(F, w, edges, mean) if uniform else
+                     np.histogram(F / mean, bins=edges, weights=w)[0])
+    return dens / (sw * np.diff(edges))
 
 
 def _pf_and_halves(sample: GrainSample, edges: np.ndarray, chunk: int | None = None):
@@ -143,6 +177,12 @@ class DriverResult:
         # made on first use: 4 x 250 000 x 32 candidates are 800 MB of fresh memory (0.6 s) that a
         # solution's outputs, thinned per iteration, never need
         return type(self.samples[0]).concatenate(self.samples) if self.samples else self.last
+
+    def pooled_parts(self) -> list[GrainSample]:
+        """The pooled iterations' samples, one per iteration (:attr:`pooled` is their join), or the last
+        iteration's alone where none was pooled: for a pass over the pool without making it (always the
+        parts, made or not, so a result does not depend on what was computed before it)."""
+        return list(self.samples) if self.samples else ([self.last] if self.last is not None else [])
 
     def pooled_subset(self, step: int) -> GrainSample | None:
         """Rows 0, ``step``, 2 ``step``, ... of :attr:`pooled` (per iteration, then joined)."""

@@ -32,7 +32,7 @@ SCALARS = ("P_f0", "tail_decay", "powerlaw_alpha", "mean_F", "lambda_x", "lambda
 def record(sol, seconds: float | None = None) -> dict:
     """The fixed point's numbers of one solution (P_f on the residual grid and the scalars)."""
     ds, h = sol.dataset, sol.result.history
-    return {"seed": int(sol.seed), "P_f": pf_histogram(sol.sample, residual_grid()).tolist(),
+    return {"seed": int(sol.seed), "P_f": pf_histogram(sol.result.pooled_parts(), residual_grid()).tolist(),
             "P_f0": float(ds.P_f[0]), "tail_decay": float(ds.fit_tail_decay),
             "powerlaw_alpha": float(ds.fit_powerlaw_alpha), "mean_F": float(ds.attrs["mean_F"]),
             "lambda_x": float(ds.attrs["lambda_x"]), "lambda_y": float(ds.attrs["lambda_y"]),

@@ -59,7 +59,7 @@ def run_full(grains: int, k: int, seed: int) -> dict:
 
     t0 = time.perf_counter()
     sol = solve(Scene(fabric=Fabric(kind="isotropic")), SolverConfig(n_grains=grains, k=k), seed=seed)
-    pf = pf_histogram(sol.sample, F_EDGES)
+    pf = pf_histogram(sol.result.pooled_parts(), F_EDGES)
     d = sol.result.state.density
     return {"row": "full-solver-z4-pi/3", "seed": seed, "grains": grains, "k": k, "converged": sol.converged,
             "iterations": len(sol.result.history["residual"]), "P_f(0.05) hist [0, 0.1)": float(pf[:2].mean()),

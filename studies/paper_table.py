@@ -92,7 +92,7 @@ def run_table(runs: list[str], seeds: list[int], n_grains: int, k: int = 32, qui
                     values[i, j, r] = get(ds)
                 except Exception:  # a fit that failed is NaN in the table
                     pass
-            pfs[(run, seed)] = pf_histogram(sol.sample)
+            pfs[(run, seed)] = pf_histogram(sol.result.pooled_parts())
             if j == 0:
                 first[run] = ds
             if not quiet:

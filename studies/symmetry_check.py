@@ -35,7 +35,7 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             sol = solve(Scene(), SolverConfig(method="full", n_grains=args.grains, k=args.k, model=model), seed=seed)
             times[(model, seed)] = time.perf_counter() - t0
-            pf[(model, seed)] = pf_histogram(sol.sample)
+            pf[(model, seed)] = pf_histogram(sol.result.pooled_parts())
             p0[(model, seed)] = float(sol.dataset.P_f[0])
     seeds = range(1, args.seeds + 1)
     between = [l1(pf[("quarter-mirror", s)], pf[("reflect", s)]) for s in seeds]

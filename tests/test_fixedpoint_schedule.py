@@ -143,3 +143,24 @@ def test_a_step_on_the_first_grains_is_a_step_of_those_grains(compiled, monkeypa
         np.testing.assert_allclose(out[True][1].t, out[False][1].t, rtol=1e-12)
         np.testing.assert_allclose(out[True][0].density.log_cond, out[False][0].density.log_cond,
                                    rtol=1e-12, atol=1e-12)
+
+
+def test_pf_histogram_of_the_pooled_parts_is_that_of_the_pool():
+    """pf_histogram streams over the pooled iterations (sums per grain for <F>, arithmetic bins a block of
+    contacts at a time); it must equal the histogram of every contact of the joined pool, F / <F> by
+    np.histogram, to rounding, on uniform edges and (by np.histogram a block at a time) on others."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sol = solve(Scene(), SolverConfig(method="full", n_grains=1000, k=4, max_iter=12, min_iter=3, tol=3.0),
+                    seed=2)
+    parts = sol.result.pooled_parts()
+    assert len(parts) == len(sol.result.samples) > 1
+    F, _, w = sol.sample.contacts()
+    for edges in (np.linspace(0.0, 8.0, 161), np.array([0.0, 0.3, 0.5, 1.0, 2.0, 4.0, 8.0])):
+        want = np.histogram(F / np.average(F, weights=w), bins=edges, weights=w)[0] / (w.sum() * np.diff(edges))
+        # the same sums in another order: jackknifed weights (some negative) cancel within a tail bin, so
+        # rounding shows at up to 1e-10 relative there; a wrong <F> or bin moves values by 1e-3 or more
+        np.testing.assert_allclose(pf_histogram(parts, edges), want, rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(pf_histogram(sol.sample, edges), want, rtol=1e-9, atol=1e-15)

@@ -241,8 +241,10 @@ def test_value_seeds_refused_points_and_outputs_are_the_solve_s(tmp_path):
     assert list(ds.error.values) == ["", "SceneError"] and "k = 1" in ds.message.values[1]
     assert np.all(np.isnan(ds.P_f_pooled.values[1])) and np.isnan(ds.load_ratio_pooled.values[1])
     sol = solve(Scene(), SolverConfig(method="msa-1", n_grains=1000, max_iter=12, min_iter=3, tol=3.0), seed=3)
-    assert ds.P_f_pooled.values[0].tobytes() == pf_histogram(sol.sample, POOLED_EDGES).tobytes()
-    assert ds.load_ratio_pooled.values[0] == sol.sample.load_ratio()
+    assert ds.P_f_pooled.values[0].tobytes() == pf_histogram(sol.result.pooled_parts(), POOLED_EDGES).tobytes()
+    wx, wy = sol.result.pooled_mean_loads()
+    assert ds.load_ratio_pooled.values[0] == wx / wy
+    assert ds.load_ratio_pooled.values[0] == pytest.approx(sol.sample.load_ratio(), rel=1e-12)  # the pool's, made
     assert "seconds_to_convergence" in ds.attrs["timing_variables"].split()
     with pytest.raises(SweepError, match="point 1 .*k = 1"):  # the default: the sweep is refused
         parse_spec({**body, "refused": "error"})

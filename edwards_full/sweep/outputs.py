@@ -53,11 +53,17 @@ class Output:
 def _pf_pooled(sol) -> np.ndarray:
     from ..fixedpoint import pf_histogram
 
-    return pf_histogram(sol.sample, POOLED_EDGES)
+    return pf_histogram(sol.result.pooled_parts(), POOLED_EDGES)  # per pooled iteration: no pool of them all
 
 
 def _last4(key: str) -> Callable[[Any], float]:
     return lambda sol: float(np.mean(sol.result.history[key][-4:]))
+
+
+def _ratio(mean_w_x: float, mean_w_y: float) -> float:
+    """<w_x>/<w_y> of the pooled grains, from their per-iteration means (each grain's weights sum to 1, so
+    this is GrainSample.load_ratio of the pool, to rounding, without making the pool)."""
+    return float(mean_w_x / mean_w_y)
 
 
 def _seconds_to_convergence(sol) -> float:
@@ -70,7 +76,7 @@ def _seconds_to_convergence(sol) -> float:
 #: every output a sweep may request, by name
 OUTPUTS: dict[str, Output] = {o.name: o for o in (
     Output("P_f_pooled", _pf_pooled, (POOLED_EDGES.size - 1,)),
-    Output("load_ratio_pooled", lambda sol: sol.sample.load_ratio()),
+    Output("load_ratio_pooled", lambda sol: _ratio(*sol.result.pooled_mean_loads())),
     Output("ess_last4", _last4("ess")),
     Output("ess_global_last4", _last4("ess_global")),
     Output("seconds_to_convergence", _seconds_to_convergence, measured=True),
