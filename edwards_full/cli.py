@@ -179,7 +179,7 @@ def _write_partial(sol, out: Path, why: str) -> None:
     """Write what was computed beside ``out`` (fits skipped: they may take long on an unconverged law)."""
     from .interrupts import skipping_fits
 
-    if sol is None or sol.result.pooled is None:
+    if sol is None or not sol.result.pooled_parts():  # (without joining the pool: 800 MB at 250 000 grains)
         sys.stderr.write(f"edwards-full: {why}; nothing was computed to keep\n")
         return
     where = partial_path(out)

@@ -93,7 +93,7 @@ def solve_point(payload: dict, predecessor: xr.Dataset | None = None, one_thread
             error = type(err).__name__
             message = str(err)
             partial = getattr(err, "solution", None)
-            if partial is not None and partial.result.pooled is not None:
+            if partial is not None and partial.result.pooled_parts():
                 try:
                     ds = partial.dataset.copy()
                 except Exception as err2:  # noqa: BLE001 - the failure is the result; keep its message
