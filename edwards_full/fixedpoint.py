@@ -68,8 +68,8 @@ def pf_histogram(sample: GrainSample | Sequence[GrainSample], edges: np.ndarray 
     edges : ndarray, shape (b + 1,), optional
         Default :func:`residual_grid`.  Uniform edges are binned by arithmetic, in blocks of contacts
         (:meth:`GrainSample.contact_chunks`, :func:`density.uniform_histogram`): no array of every
-        contact, no sort (a 250 000-grain full solution's 1.3 x 10^8 pooled contacts took about 10 s
-        through ``np.histogram``).
+        contact, no sort (a 250 000-grain full solution's 1.3 x 10^8 pooled contacts: 12.7 s through the
+        joined pool and ``np.histogram``, 1.7 s so).
 
     Returns
     -------

@@ -113,6 +113,7 @@ def save_figure(fig: Figure, path: PathLike | None, dpi: float | None = None) ->
             fig.set_layout_engine(None)
         try:
             # PDF fonts as TrueType (Type 42), not matplotlib's default Type 3, which journals' checks refuse
+            # (its font subsetting costs about 0.3 s a PDF figure: 3.8 against 1.4 s for a solution's 8)
             with matplotlib.rc_context({"pdf.fonttype": 42}):
                 fig.savefig(path, dpi=dpi, format=fmt,
                             **({"pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}} if fmt == "png" else {}))
