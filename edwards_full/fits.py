@@ -18,8 +18,8 @@ sigmas; NaN for the unweighted fits, whose errors come from the residual scatter
 - ``failed``: no fit, not converged within its cost bound (:data:`MAX_EVALUATIONS`), non-finite,
   too few samples, or *degenerate* (two parameters correlated within :data:`DEGENERATE_CORRELATION`
   of +-1, so not separately determined: e.g. the Bessel fit running off to |a1|, |a2| ~ 1e9 (values
-  set by rounding), where the a0 = 2 term no longer matters).  ``ok`` is False, ``message`` says why; the values are
-  kept as the optimiser left them (NaN where no fit ran) and must not be used.
+  set by rounding), where the a0 = 2 term no longer matters).  ``ok`` is False, ``message`` says why;
+  the values are kept as the optimiser left them (NaN where no fit ran) and must not be used.
 """
 from __future__ import annotations
 
