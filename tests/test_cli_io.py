@@ -99,6 +99,10 @@ def test_main_job_solves_the_msa_beside_and_writes_what_a_solve_here_writes(tmp_
     out = tmp_path / "main"
     argv = ["main", "--grains", "1500", "--seed", "2", "--out", str(out), "--quiet"]
     if how == "fork":
+        if sys.platform.startswith("linux"):  # what a fresh command chooses
+            probe = subprocess.run([sys.executable, "-c", "from edwards_full.cli import _child_context; "
+                                    "print(_child_context().get_start_method())"], capture_output=True, text=True)
+            assert probe.stdout.strip() == "fork", probe.stderr
         r = subprocess.run([sys.executable, "-m", "edwards_full", *argv], capture_output=True, text=True, timeout=600)
         assert r.returncode == 0, r.stderr
     else:
