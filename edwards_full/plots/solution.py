@@ -150,7 +150,7 @@ def plot_pf(ds: xr.Dataset, path: PathLike | None = None) -> Figure:
 
 #: the inset of :func:`plot_px` (left, bottom, width, height in axes fraction), and the room its tick
 #: and axis labels take left of and below it (axes fraction: 0.28 in of 5 in, 0.35 in of 3.65 in, rounded up)
-_PX_INSET = (0.44, 0.56, 0.53, 0.41)
+_PX_INSET = (0.52, 0.6, 0.45, 0.37)
 _PX_INSET_LABELS = (0.07, 0.11)
 
 
