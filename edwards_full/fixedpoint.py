@@ -77,20 +77,12 @@ def pf_histogram(sample: GrainSample | Sequence[GrainSample], edges: np.ndarray 
         The density (contacts beyond the edges count in the normalisation, not in a bin).
     """
     from .density import uniform_histogram
+    from .observables import contact_sums
 
     edges = residual_grid() if edges is None else np.asarray(edges, float)
     parts = list(sample) if isinstance(sample, (list, tuple)) else [sample]
     uniform = np.allclose(np.diff(edges), (edges[-1] - edges[0]) / (edges.size - 1))
-    sw = swf = 0.0
-    for g in parts:  # <F>: a candidate's 4 forces sum to t (sum c + s sum d) / 2, each carrying its weight
-        if isinstance(g, GrainSample):
-            G = 0.5 * (g.statics.c.sum(axis=1)[:, None] + g.s * g.statics.d.sum(axis=1)[:, None]) * g.t
-            swf += float(np.einsum("nk,nk->", g.weight, G))
-            sw += 4.0 * float(g.weight.sum())
-        else:  # a z-sample: its contacts block by block
-            for F, w in g.contact_chunks("F"):
-                swf += float(np.einsum("i,i->", w, F))
-                sw += float(np.sum(w))
+    swf, sw = np.sum([contact_sums(g, "F") for g in parts], axis=0)  # <F> of the parts joined
     mean = swf / sw
     dens = np.zeros(edges.size - 1)
     for g in parts:

@@ -29,7 +29,7 @@ from .population import CONTACT_CHUNK, GrainSample
 from .transforms import pf_from_px, pf_from_px_normalised, px_from_pf, px_from_pf_normalised
 
 __all__ = [
-    "pdf_f", "pdf_fx", "pdf_w", "pdf_st", "ratio_wx_Fx", "rotated_loads", "contact_mean",
+    "pdf_f", "pdf_fx", "pdf_w", "pdf_st", "ratio_wx_Fx", "rotated_loads", "contact_mean", "contact_sums",
     "px_from_pf", "pf_from_px", "px_from_pf_normalised", "pf_from_px_normalised",
     "fit_chicago", "fit_tail", "fit_powerlaw_low", "fit_bessel_x", "fit_pw", "fit_pst",
     "fit_psi_gaussian", "chicago_law", "bessel_x_law", "pw_law", "pst_law", "bessel_moments",
@@ -418,6 +418,30 @@ def ratio_wx_Fx(sample, mean_Fx: float | None = None) -> float:
     return float(np.average(sample.w_x, weights=sample.weight) / mean_Fx)
 
 
+def contact_sums(sample, quantity: str = "F") -> tuple[float, float]:
+    """(sum of w q, sum of w) over every candidate contact of ``sample``, each carrying its candidate's
+    weight: the parts of :func:`contact_mean`, to be added over several samples (a pool's iterations).
+
+    Parameters
+    ----------
+    sample : GrainSample or a z-sample (its :meth:`contact_chunks`)
+    quantity : {"F", "Fx", "F_over_t"}
+
+    Returns
+    -------
+    (float, float)
+    """
+    if isinstance(sample, GrainSample):  # q summed over a candidate's 4 contacts: t (sum c + s sum d) / 2
+        st = sample.statics
+        c, d = kernels.contact_maps(st.theta, st.c, st.d, "Fx" if quantity == "Fx" else "F")
+        G = 0.5 * (c.sum(axis=1)[:, None] + sample.s * d.sum(axis=1)[:, None])
+        if quantity != "F_over_t":
+            G *= sample.t
+        return float(np.einsum("nk,nk->", sample.weight, G)), 4.0 * float(sample.weight.sum())
+    sums = np.array([(_dot(v, w), w.sum()) for v, w in sample.contact_chunks(quantity)]).sum(axis=0)
+    return float(sums[0]), float(sums[1])
+
+
 def contact_mean(sample, quantity: str = "F") -> float:
     """The contact-weighted mean of ``quantity`` (:meth:`GrainSample.contact_chunks`: F, Fx or F_over_t).
 
@@ -430,12 +454,5 @@ def contact_mean(sample, quantity: str = "F") -> float:
     -------
     float
     """
-    if isinstance(sample, GrainSample):  # q summed over a candidate's 4 contacts: t (sum c + s sum d) / 2
-        st = sample.statics
-        c, d = kernels.contact_maps(st.theta, st.c, st.d, "Fx" if quantity == "Fx" else "F")
-        G = 0.5 * (c.sum(axis=1)[:, None] + sample.s * d.sum(axis=1)[:, None])
-        if quantity != "F_over_t":
-            G *= sample.t
-        return float(np.einsum("nk,nk->", sample.weight, G) / (4.0 * float(sample.weight.sum())))
-    sums = np.array([(_dot(v, w), w.sum()) for v, w in sample.contact_chunks(quantity)]).sum(axis=0)
-    return float(sums[0] / sums[1])
+    swq, sw = contact_sums(sample, quantity)
+    return float(swq / sw)
