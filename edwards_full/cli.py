@@ -391,7 +391,7 @@ def _cmd_main(args) -> int:
     run on).
     """
     from .io import read
-    from .plots import plot_overlay
+    from .plots import SOLUTION_FIGURE_NAMES, plot_overlay, plot_solution  # before the fork: the child has them
     from .provenance import current_invocation
     from .scene import Scene
 
@@ -435,8 +435,6 @@ def _cmd_main(args) -> int:
         if children:  # the full file is written: the MSTE's process draws the overlay and a share of its figures
             jobs.put((*paths["full"], outdir / "figures_overlay", CHILD_FIGURES))
             jobs.close()
-            from .plots import SOLUTION_FIGURE_NAMES, plot_solution
-
             plot_solution(datasets["full"], paths["full"][1],
                           only=[n for n in SOLUTION_FIGURE_NAMES if n not in CHILD_FIGURES], **figure_options)
         for method, child in children.items():
